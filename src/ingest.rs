@@ -1,0 +1,115 @@
+//! Turning uploaded or imported files into a stored scene, and computing its ground truth.
+//!
+//! Shared by the HTTP upload, `grasplab import` and the demo seeding, so every path
+//! validates the same way.
+
+use crate::camera::{DEFAULT_DEPTH_SCALE, DEFAULT_FX};
+use crate::ground_truth::{self, Params};
+use crate::imaging::{self, ImagingError, Limits};
+use crate::labels::Label;
+use crate::store::{NewScene, Store, StoreError};
+
+/// The raw files and metadata of one scene.
+#[derive(Debug, Clone, Default)]
+pub struct SceneInput {
+    /// Display name (default: `scene`).
+    pub name: Option<String>,
+    /// Folder in the tree (default: `uploads`).
+    pub folder: Option<String>,
+    /// Depth file bytes (16-bit PNG or .npy).
+    pub depth: Vec<u8>,
+    /// IR PNG bytes.
+    pub ir: Option<Vec<u8>>,
+    /// RGB PNG/JPEG bytes.
+    pub rgb: Option<Vec<u8>>,
+    /// Metres per depth unit (default 0.001).
+    pub depth_scale: Option<f64>,
+    /// Focal length in pixels (default 475).
+    pub fx: Option<f64>,
+    /// Labels to store with the scene (already validated against its size).
+    pub labels: Vec<Label>,
+}
+
+/// Why a scene could not be ingested.
+#[derive(Debug, thiserror::Error)]
+pub enum IngestError {
+    /// An image is bad.
+    #[error(transparent)]
+    Image(#[from] ImagingError),
+    /// A metadata field is bad.
+    #[error("{field}: {detail}")]
+    Field {
+        /// The field's name.
+        field: &'static str,
+        /// What is wrong.
+        detail: String,
+    },
+    /// Storage failed.
+    #[error(transparent)]
+    Store(#[from] StoreError),
+}
+
+fn positive(field: &'static str, v: Option<f64>, default: f64) -> Result<f64, IngestError> {
+    let v = v.unwrap_or(default);
+    if !v.is_finite() || v <= 0.0 {
+        return Err(IngestError::Field { field, detail: format!("must be a positive number, got {v}") });
+    }
+    Ok(v)
+}
+
+/// Decodes and validates every file (formats, equal sizes) and encodes the images to store:
+/// `depth_raw` (16-bit units), `depth` (8-bit display), `ir_raw` + `ir`, `rgb`.
+pub fn prepare(input: SceneInput, limits: Limits) -> Result<NewScene, IngestError> {
+    let depth_scale = positive("depth_scale", input.depth_scale, DEFAULT_DEPTH_SCALE)?;
+    let fx = positive("fx", input.fx, DEFAULT_FX)?;
+    let name = input.name.unwrap_or_else(|| "scene".into());
+    let folder = input.folder.unwrap_or_else(|| "uploads".into());
+    for (field, v) in [("name", &name), ("folder", &folder)] {
+        if v.trim().is_empty() || v.len() > 200 || v.chars().any(char::is_control) {
+            return Err(IngestError::Field { field, detail: "must be 1–200 printable characters".into() });
+        }
+    }
+    let depth = imaging::decode_depth(&input.depth, depth_scale, limits)?;
+    let mut images = vec![
+        ("depth_raw".to_string(), depth.to_png16()?),
+        ("depth".to_string(), imaging::png_gray8(depth.width, depth.height, depth.to_gray8())?),
+    ];
+    if let Some(bytes) = input.ir {
+        let ir = imaging::decode_ir(&bytes, limits)?;
+        imaging::check_same_size("ir", ir.width, ir.height, &depth)?;
+        images.push(("ir".into(), imaging::png_gray8(ir.width, ir.height, ir.to_gray8())?));
+        images.push(("ir_raw".into(), bytes));
+    }
+    if let Some(bytes) = input.rgb {
+        let rgb = imaging::decode_rgb(&bytes, limits)?;
+        imaging::check_same_size("rgb", rgb.width(), rgb.height(), &depth)?;
+        images.push(("rgb".into(), imaging::png_rgb8(rgb)?));
+    }
+    Ok(NewScene {
+        name,
+        folder,
+        width: depth.width,
+        height: depth.height,
+        depth_scale,
+        fx,
+        images,
+        labels: input.labels,
+    })
+}
+
+/// Computes and stores a scene's ground truth (SPEC §3) with the default gripper and the
+/// scene's fx; a failure is recorded on the scene, not lost.
+pub fn run_ground_truth(store: &Store, id: i64) -> Result<(), StoreError> {
+    let scene = store.scene(id)?;
+    let raw = store.image(id, "depth_raw")?.ok_or_else(|| StoreError::Corrupt(format!("scene {id} has no depth")))?;
+    let outcome = (|| -> Result<_, String> {
+        let limits = Limits { max_width: scene.width, max_height: scene.height };
+        let depth = imaging::decode_depth(&raw, scene.depth_scale, limits).map_err(|e| e.to_string())?;
+        let params = Params { fx: scene.fx, ..Params::default() };
+        let gt = ground_truth::compute(&depth, &params, false).map_err(|e| e.to_string())?;
+        let mask = imaging::png_gray8(gt.width, gt.height, gt.mask_u8()).map_err(|e| e.to_string())?;
+        let overlay = imaging::png_rgb8(imaging::overlay(&depth, &gt.mask)).map_err(|e| e.to_string())?;
+        Ok((vec![("mask".to_string(), mask), ("gt".to_string(), overlay)], gt.count() as i64))
+    })();
+    store.set_ground_truth(id, outcome)
+}

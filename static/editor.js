@@ -1,0 +1,941 @@
+/**
+ * grasplab rectangle editor — a small object model in the style of Fabric.js.
+ *
+ * Three layers, from pure to DOM:
+ *  1. geometry: plain functions on `{cx, cy, w, h, angle, winding}` (image pixels, radians) and on a
+ *     viewport `{scale, tx, ty}` (screen = image · scale + t, in CSS pixels);
+ *  2. `GraspRect`, `History`, `Emitter`, and `GraspCanvas`, which owns the objects, the selection, the shared
+ *     viewport and the drag state machine — all DOM-free, so node's test runner can drive them;
+ *  3. `CanvasView`, one per `<canvas>`, which draws and turns DOM events into `GraspCanvas` calls. Several views
+ *     attached to one `GraspCanvas` show the same labels under the same viewport, and every change redraws all.
+ *
+ * Conventions (SPEC §1, §4): origin at the centre of the top-left pixel, x right, y down, so an angle grows
+ * clockwise on screen. Corner 0 is the top-left corner in the rectangle's own frame, then 1, 2, 3 clockwise;
+ * v0→v1 is the "width" edge and `angle` is its direction. Nothing here touches `document` or `window` at import.
+ */
+
+/** Smallest width/height (image px) a resize may produce; dragging past zero clamps here instead of flipping. */
+export const MIN_SIZE = 2;
+/** Side of a drawn resize handle, in screen px (handles keep their size whatever the zoom). */
+export const HANDLE_SIZE = 9;
+/** Distance from a handle centre, in screen px, that still grabs it (a little over half the side: easy to hit). */
+export const HANDLE_HIT = 7;
+/** Distance of the rotation handle above the top (v0→v1) edge, in screen px. */
+export const ROTATE_OFFSET = 24;
+/** Shift-rotation snaps to this step: 15°. */
+export const SNAP_STEP = Math.PI / 12;
+/** A press must travel this far (screen px) before it moves anything, so a click only selects. */
+export const DRAG_THRESHOLD = 2;
+/** Zoom limits (screen px per image px). */
+export const MIN_SCALE = 0.05;
+export const MAX_SCALE = 40;
+
+const TAU = 2 * Math.PI;
+
+// ---------------------------------------------------------------------------------------------------------------
+// Geometry (pure)
+// ---------------------------------------------------------------------------------------------------------------
+
+/**
+ * Wraps an angle into (-π, π], the range of `Math.atan2`, so a label's angle equals atan2 of its v0→v1 edge.
+ * @param {number} a radians
+ * @returns {number}
+ */
+export function normalizeAngle(a) {
+  let r = a % TAU;
+  if (r <= -Math.PI) r += TAU;
+  else if (r > Math.PI) r -= TAU;
+  return r;
+}
+
+/**
+ * Rounds an angle to the nearest multiple of `step` (Shift-rotation).
+ * @param {number} a radians
+ * @param {number} [step] radians, 15° by default
+ * @returns {number} in (-π, π]
+ */
+export function snapAngle(a, step = SNAP_STEP) {
+  return normalizeAngle(Math.round(a / step) * step);
+}
+
+/**
+ * The rectangle's own frame: `ux` along v0→v1, `uy` from v1 towards v2 (both unit vectors, image coordinates).
+ * `winding` is +1 for the editor's clockwise corner order; -1 keeps a counter-clockwise order that came from the
+ * server, so that loading and saving never reorders (or mirrors) someone's corners.
+ * @param {{angle:number, winding?:number}} rect
+ * @returns {{ux:[number,number], uy:[number,number]}}
+ */
+export function frame(rect) {
+  const c = Math.cos(rect.angle);
+  const s = Math.sin(rect.angle);
+  const k = rect.winding === -1 ? -1 : 1;
+  return { ux: [c, s], uy: [-s * k, c * k] };
+}
+
+/**
+ * Maps a point of the rectangle's frame (origin at its centre) to image coordinates.
+ * @returns {[number, number]}
+ */
+export function localToWorld(rect, lx, ly) {
+  const { ux, uy } = frame(rect);
+  return [rect.cx + ux[0] * lx + uy[0] * ly, rect.cy + ux[1] * lx + uy[1] * ly];
+}
+
+/**
+ * Maps an image point into the rectangle's frame (inverse of `localToWorld`).
+ * @returns {[number, number]}
+ */
+export function worldToLocal(rect, x, y) {
+  const { ux, uy } = frame(rect);
+  const dx = x - rect.cx;
+  const dy = y - rect.cy;
+  return [dx * ux[0] + dy * ux[1], dx * uy[0] + dy * uy[1]];
+}
+
+/**
+ * The four corners in label order: 0 top-left of the rectangle's frame, then clockwise (for winding +1).
+ * @param {{cx:number, cy:number, w:number, h:number, angle:number, winding?:number}} rect
+ * @returns {[number, number][]}
+ */
+export function corners(rect) {
+  const hw = rect.w / 2;
+  const hh = rect.h / 2;
+  return [
+    localToWorld(rect, -hw, -hh),
+    localToWorld(rect, hw, -hh),
+    localToWorld(rect, hw, hh),
+    localToWorld(rect, -hw, hh),
+  ];
+}
+
+/**
+ * Fits a rectangle to four corners in label order. Opposite edges are averaged so a quad that is only nearly a
+ * rectangle (rounded coordinates) is fitted symmetrically; corner order and winding are kept.
+ * @param {[number, number][]} points four `[x, y]`
+ * @returns {{cx:number, cy:number, w:number, h:number, angle:number, winding:number}}
+ */
+export function rectFromPoints(points) {
+  const [p0, p1, p2, p3] = points;
+  const cx = (p0[0] + p1[0] + p2[0] + p3[0]) / 4;
+  const cy = (p0[1] + p1[1] + p2[1] + p3[1]) / 4;
+  const ex = (p1[0] - p0[0] + p2[0] - p3[0]) / 2; // the width edge, v0→v1
+  const ey = (p1[1] - p0[1] + p2[1] - p3[1]) / 2;
+  const fx = (p2[0] - p1[0] + p3[0] - p0[0]) / 2; // the height edge, v1→v2
+  const fy = (p2[1] - p1[1] + p3[1] - p0[1]) / 2;
+  return {
+    cx,
+    cy,
+    w: Math.hypot(ex, ey),
+    h: Math.hypot(fx, fy),
+    angle: normalizeAngle(Math.atan2(ey, ex)),
+    winding: ex * fy - ey * fx < 0 ? -1 : 1,
+  };
+}
+
+/**
+ * Resizes by dragging a handle to `point` (image px) while the opposite corner (or edge) stays where it was.
+ * `hx`, `hy` ∈ {-1, 0, 1} name the handle in the rectangle's frame: (1, 1) is corner 2, (0, -1) the v0→v1 edge.
+ * A drag past the anchor clamps the size to `minSize` rather than flipping, so corner order never changes.
+ * @param {{cx:number, cy:number, w:number, h:number, angle:number, winding?:number}} rect the rectangle at drag start
+ * @param {number} hx
+ * @param {number} hy
+ * @param {[number, number]} point where the handle is dragged to
+ * @param {number} [minSize]
+ * @returns {{cx:number, cy:number, w:number, h:number, angle:number, winding:number}}
+ */
+export function resizeRect(rect, hx, hy, point, minSize = MIN_SIZE) {
+  const { ux, uy } = frame(rect);
+  const [ax, ay] = localToWorld(rect, (-hx * rect.w) / 2, (-hy * rect.h) / 2);
+  const dx = (point[0] - ax) * ux[0] + (point[1] - ay) * ux[1];
+  const dy = (point[0] - ax) * uy[0] + (point[1] - ay) * uy[1];
+  const w = hx ? Math.max(minSize, hx * dx) : rect.w;
+  const h = hy ? Math.max(minSize, hy * dy) : rect.h;
+  // With hx = 0 the anchor lies on the centre line, so the centre keeps its position along ux (same for hy).
+  return {
+    cx: ax + (ux[0] * hx * w) / 2 + (uy[0] * hy * h) / 2,
+    cy: ay + (ux[1] * hx * w) / 2 + (uy[1] * hy * h) / 2,
+    w,
+    h,
+    angle: rect.angle,
+    winding: rect.winding === -1 ? -1 : 1,
+  };
+}
+
+/**
+ * Rotates about the centre by the angle the pointer swept since the drag began (no jump when the handle is
+ * grabbed off-centre). With `snap`, the resulting angle is rounded to multiples of `SNAP_STEP`.
+ * @param {{cx:number, cy:number, angle:number}} rect the rectangle at drag start
+ * @param {[number, number]} from pointer at drag start (image px)
+ * @param {[number, number]} to pointer now (image px)
+ * @param {boolean} [snap]
+ * @returns {number} the new angle in (-π, π]
+ */
+export function rotationAngle(rect, from, to, snap = false) {
+  const a0 = Math.atan2(from[1] - rect.cy, from[0] - rect.cx);
+  const a1 = Math.atan2(to[1] - rect.cy, to[0] - rect.cx);
+  const a = rect.angle + (a1 - a0);
+  return snap ? snapAngle(a) : normalizeAngle(a);
+}
+
+/**
+ * The grasp a positive label stands for (SPEC §4): closing axis perpendicular to the longest edge, θ in [0, π),
+ * and half its extent across the rectangle (the short side / 2). A square takes v0→v1 as its longest edge.
+ * @param {{w:number, h:number, angle:number, winding?:number}} rect
+ * @returns {{theta:number, half:number}}
+ */
+export function graspAxis(rect) {
+  const { ux, uy } = frame(rect);
+  const long = rect.w >= rect.h ? ux : uy;
+  let theta = Math.atan2(long[1], long[0]) + Math.PI / 2;
+  theta = ((theta % Math.PI) + Math.PI) % Math.PI;
+  return { theta, half: Math.min(rect.w, rect.h) / 2 };
+}
+
+/**
+ * True when the image point lies inside the rectangle, widened by `tolerance` image px on every side.
+ */
+export function containsPoint(rect, x, y, tolerance = 0) {
+  const [lx, ly] = worldToLocal(rect, x, y);
+  return Math.abs(lx) <= rect.w / 2 + tolerance && Math.abs(ly) <= rect.h / 2 + tolerance;
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Viewport (pure): screen = image · scale + t, CSS pixels relative to the canvas' top-left corner
+// ---------------------------------------------------------------------------------------------------------------
+
+/** @returns {[number, number]} screen coordinates of an image point */
+export function toScreen(vp, x, y) {
+  return [x * vp.scale + vp.tx, y * vp.scale + vp.ty];
+}
+
+/** @returns {[number, number]} image coordinates of a screen point */
+export function toImage(vp, sx, sy) {
+  return [(sx - vp.tx) / vp.scale, (sy - vp.ty) / vp.scale];
+}
+
+/**
+ * Zooms by `factor` keeping the image point under the screen point `(sx, sy)` in place (wheel towards cursor).
+ * @returns {{scale:number, tx:number, ty:number}}
+ */
+export function zoomAt(vp, sx, sy, factor) {
+  const scale = Math.min(MAX_SCALE, Math.max(MIN_SCALE, vp.scale * factor));
+  const k = scale / vp.scale;
+  return { scale, tx: sx - (sx - vp.tx) * k, ty: sy - (sy - vp.ty) * k };
+}
+
+/**
+ * The viewport that shows a whole `imgW`×`imgH` image centred in a `viewW`×`viewH` view. Pixel i covers
+ * [i − ½, i + ½], so the image spans [−½, W − ½] and its middle is (W − 1) / 2.
+ * @returns {{scale:number, tx:number, ty:number}}
+ */
+export function fitViewport(imgW, imgH, viewW, viewH, margin = 4) {
+  const scale = Math.max(
+    MIN_SCALE,
+    Math.min((viewW - 2 * margin) / imgW, (viewH - 2 * margin) / imgH) || 1,
+  );
+  return { scale, tx: viewW / 2 - ((imgW - 1) / 2) * scale, ty: viewH / 2 - ((imgH - 1) / 2) * scale };
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Handles and hit tests (pure, in screen pixels so handles keep their size at every zoom)
+// ---------------------------------------------------------------------------------------------------------------
+
+/** The eight resize handles, named in the rectangle's own frame (t = the v0→v1 edge). */
+export const HANDLES = Object.freeze([
+  { name: 'tl', hx: -1, hy: -1 },
+  { name: 'tr', hx: 1, hy: -1 },
+  { name: 'br', hx: 1, hy: 1 },
+  { name: 'bl', hx: -1, hy: 1 },
+  { name: 't', hx: 0, hy: -1 },
+  { name: 'r', hx: 1, hy: 0 },
+  { name: 'b', hx: 0, hy: 1 },
+  { name: 'l', hx: -1, hy: 0 },
+]);
+
+/**
+ * Screen positions of the handles of `rect`: resize handles `{name, hx, hy, x, y}` (edge handles are left out
+ * when their edge is too short on screen to hold them beside the corners), and `rotate: {x, y, baseX, baseY}`,
+ * the rotation knob `ROTATE_OFFSET` px beyond the middle of the v0→v1 edge.
+ */
+export function handlePositions(rect, vp) {
+  const edgeRoom = 3 * HANDLE_SIZE;
+  const handles = [];
+  for (const h of HANDLES) {
+    if (h.hx === 0 && rect.w * vp.scale < edgeRoom) continue;
+    if (h.hy === 0 && rect.h * vp.scale < edgeRoom) continue;
+    const [x, y] = toScreen(vp, ...localToWorld(rect, (h.hx * rect.w) / 2, (h.hy * rect.h) / 2));
+    handles.push({ ...h, x, y });
+  }
+  // The viewport is a uniform scale plus a shift, so image directions are screen directions.
+  const { uy } = frame(rect);
+  const [baseX, baseY] = toScreen(vp, ...localToWorld(rect, 0, -rect.h / 2));
+  const rotate = { x: baseX - uy[0] * ROTATE_OFFSET, y: baseY - uy[1] * ROTATE_OFFSET, baseX, baseY };
+  return { handles, rotate };
+}
+
+/**
+ * What a press at screen point `(sx, sy)` would grab on `rect`.
+ * @param {object} rect
+ * @param {{scale:number, tx:number, ty:number}} vp
+ * @param {number} sx
+ * @param {number} sy
+ * @param {boolean} [withHandles] test the handles too (only the selected rectangle shows them)
+ * @returns {null | {type:'rotate'} | {type:'scale', hx:number, hy:number, name:string} | {type:'move'}}
+ */
+export function hitTest(rect, vp, sx, sy, withHandles = false) {
+  if (withHandles) {
+    const { handles, rotate } = handlePositions(rect, vp);
+    if (Math.hypot(sx - rotate.x, sy - rotate.y) <= HANDLE_HIT) return { type: 'rotate' };
+    // Corners come before edges in HANDLES, so a corner wins where the two overlap.
+    for (const h of handles) {
+      if (Math.hypot(sx - h.x, sy - h.y) <= HANDLE_HIT) return { type: 'scale', hx: h.hx, hy: h.hy, name: h.name };
+    }
+  }
+  const [x, y] = toImage(vp, sx, sy);
+  // Two screen pixels of slack make thin boxes grabbable at low zoom.
+  return containsPoint(rect, x, y, 2 / vp.scale) ? { type: 'move' } : null;
+}
+
+/**
+ * The CSS cursor for a hit: resize cursors follow the handle's direction on screen.
+ * @returns {string}
+ */
+export function cursorFor(hit, rect) {
+  if (!hit) return 'default';
+  if (hit.type === 'move') return 'move';
+  if (hit.type === 'rotate') return 'crosshair';
+  const { ux, uy } = frame(rect);
+  const dx = ux[0] * hit.hx + uy[0] * hit.hy;
+  const dy = ux[1] * hit.hx + uy[1] * hit.hy;
+  const octant = Math.round(Math.atan2(dy, dx) / (Math.PI / 4));
+  return ['ew-resize', 'nwse-resize', 'ns-resize', 'nesw-resize'][((octant % 4) + 4) % 4];
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Object model
+// ---------------------------------------------------------------------------------------------------------------
+
+/** Label classes, as the API spells them. */
+export const KINDS = Object.freeze(['positive', 'negative']);
+
+/** A labelled rotated rectangle: centre, size, angle (radians), winding and class. */
+export class GraspRect {
+  /**
+   * @param {{cx:number, cy:number, w:number, h:number, angle?:number, winding?:number, kind?:string}} props
+   */
+  constructor({ cx, cy, w, h, angle = 0, winding = 1, kind = 'positive' }) {
+    this.cx = cx;
+    this.cy = cy;
+    this.w = w;
+    this.h = h;
+    this.angle = normalizeAngle(angle);
+    this.winding = winding === -1 ? -1 : 1;
+    this.kind = KINDS.includes(kind) ? kind : 'positive';
+  }
+
+  /** Builds one from an API label `{class, points}`. */
+  static fromLabel(label) {
+    return new GraspRect({ ...rectFromPoints(label.points), kind: label.class });
+  }
+
+  /** Updates any of cx, cy, w, h, angle, kind (unknown keys are ignored). */
+  set(props) {
+    for (const key of ['cx', 'cy', 'w', 'h', 'angle', 'kind']) {
+      if (props[key] !== undefined) this[key] = props[key];
+    }
+    this.angle = normalizeAngle(this.angle);
+    return this;
+  }
+
+  /** @returns {[number, number][]} corners in label order */
+  corners() {
+    return corners(this);
+  }
+
+  /** A plain, independent copy (what undo snapshots hold). */
+  toJSON() {
+    const { cx, cy, w, h, angle, winding, kind } = this;
+    return { cx, cy, w, h, angle, winding, kind };
+  }
+
+  /** The API's label shape: class, corners, centre, width = |v0v1|, height = |v1v2|, angle of v0→v1. */
+  toLabel() {
+    return {
+      class: this.kind,
+      points: this.corners(),
+      center: [this.cx, this.cy],
+      width: this.w,
+      height: this.h,
+      angle: this.angle,
+    };
+  }
+}
+
+/** Minimal event emitter: `on` returns an unsubscribe function. */
+export class Emitter {
+  #handlers = new Map();
+
+  /** @param {string} name @param {(event:object) => void} fn */
+  on(name, fn) {
+    if (!this.#handlers.has(name)) this.#handlers.set(name, new Set());
+    this.#handlers.get(name).add(fn);
+    return () => this.off(name, fn);
+  }
+
+  off(name, fn) {
+    this.#handlers.get(name)?.delete(fn);
+  }
+
+  emit(name, event = {}) {
+    // Copy first: a handler may unsubscribe while we iterate.
+    for (const fn of [...(this.#handlers.get(name) ?? [])]) fn(event);
+  }
+}
+
+/**
+ * Undo/redo as a stack of snapshots (whole label lists). `reset` sets the base state, `push` records a new
+ * state after a change and drops the redo branch; `undo`/`redo` return the state to restore, or null.
+ */
+export class History {
+  /** @param {number} [limit] snapshots kept; the oldest are dropped beyond it */
+  constructor(limit = 200) {
+    this.limit = limit;
+    this.reset([]);
+  }
+
+  reset(state) {
+    this.states = [state];
+    this.index = 0;
+  }
+
+  push(state) {
+    this.states.length = this.index + 1;
+    this.states.push(state);
+    if (this.states.length > this.limit) this.states.shift();
+    this.index = this.states.length - 1;
+  }
+
+  get canUndo() {
+    return this.index > 0;
+  }
+
+  get canRedo() {
+    return this.index < this.states.length - 1;
+  }
+
+  undo() {
+    return this.canUndo ? this.states[--this.index] : null;
+  }
+
+  redo() {
+    return this.canRedo ? this.states[++this.index] : null;
+  }
+}
+
+/**
+ * The editor's "canvas": owns the rectangles, the selection, one viewport shared by every attached view, and the
+ * drag state machine. Events (payloads carry `target` where there is one):
+ *  - `object:added`, `object:removed`, `object:modified` (once per finished drag, nudge or `modify`);
+ *  - `object:moving`, `object:scaling`, `object:rotating` on every pointer move of a drag;
+ *  - `selection:created`, `selection:updated`, `selection:cleared`;
+ *  - `viewport:changed`.
+ * `setObjects` (loading, undo) replaces the list without add/remove events: it is not a user edit.
+ */
+export class GraspCanvas extends Emitter {
+  /** @param {{width?:number, height?:number}} [imageSize] */
+  constructor({ width = 1, height = 1 } = {}) {
+    super();
+    /** @type {GraspRect[]} */
+    this.objects = [];
+    /** @type {GraspRect|null} */
+    this.selected = null;
+    this.viewport = { scale: 1, tx: 0, ty: 0 };
+    this.imageWidth = width;
+    this.imageHeight = height;
+    /** @type {CanvasView[]} */
+    this.views = [];
+    /** The drag in progress, or null; views read it to draw the live angle. */
+    this.drag = null;
+    /** False until the user zooms or pans: until then a view resize re-fits the image. */
+    this.viewportTouched = false;
+  }
+
+  /** Sets the image size the viewport fits and the views draw. */
+  setImageSize(width, height) {
+    this.imageWidth = width;
+    this.imageHeight = height;
+  }
+
+  /**
+   * Attaches a `<canvas>` (browser only) and returns its view.
+   * @param {HTMLCanvasElement} canvasEl
+   * @param {string} name
+   * @returns {CanvasView}
+   */
+  attach(canvasEl, name) {
+    const view = new CanvasView(this, canvasEl, name);
+    this.views.push(view);
+    return view;
+  }
+
+  /** @returns {number} index of the selected rectangle, or -1 */
+  get selectedIndex() {
+    return this.selected ? this.objects.indexOf(this.selected) : -1;
+  }
+
+  /** Adds a rectangle on top and (by default) selects it. */
+  add(obj, { select = true } = {}) {
+    this.objects.push(obj);
+    this.emit('object:added', { target: obj });
+    if (select) this.setActive(obj);
+    this.renderAll();
+    return obj;
+  }
+
+  /** Removes a rectangle; clears the selection first when it was selected. */
+  remove(obj) {
+    const i = this.objects.indexOf(obj);
+    if (i < 0) return;
+    if (this.selected === obj) this.setActive(null);
+    this.objects.splice(i, 1);
+    this.emit('object:removed', { target: obj });
+    this.renderAll();
+  }
+
+  /**
+   * Changes a rectangle's properties as one user edit (info panel, nudge) and emits `object:modified`.
+   * Nothing is emitted when nothing changes, so an unchanged field never costs an undo step.
+   * @returns {boolean} whether anything changed
+   */
+  modify(obj, props, action = 'edit') {
+    const before = JSON.stringify(obj.toJSON());
+    obj.set(props);
+    if (JSON.stringify(obj.toJSON()) === before) return false;
+    this.emit('object:modified', { target: obj, action });
+    this.renderAll();
+    return true;
+  }
+
+  /** Replaces all rectangles (scene load, undo/redo) and selects `selectIndex` if it exists. */
+  setObjects(objects, selectIndex = -1) {
+    this.drag = null;
+    this.objects = objects;
+    this.setActive(objects[selectIndex] ?? null);
+    this.renderAll();
+  }
+
+  /** Selects `obj` (or nothing) and emits the matching selection event. */
+  setActive(obj) {
+    const previous = this.selected;
+    if (previous === obj) return;
+    this.selected = obj;
+    if (!obj) this.emit('selection:cleared', { deselected: previous });
+    else if (!previous) this.emit('selection:created', { target: obj });
+    else this.emit('selection:updated', { target: obj, deselected: previous });
+    this.renderAll();
+  }
+
+  /** Sets the shared viewport and redraws every view. */
+  setViewport(vp, touched = true) {
+    this.viewport = { scale: vp.scale, tx: vp.tx, ty: vp.ty };
+    this.viewportTouched ||= touched;
+    this.emit('viewport:changed', { viewport: this.viewport });
+    this.renderAll();
+  }
+
+  /** Fits the whole image into a `viewW`×`viewH` view and forgets earlier zoom/pan. */
+  fit(viewW, viewH) {
+    this.viewportTouched = false;
+    this.setViewport(fitViewport(this.imageWidth, this.imageHeight, viewW, viewH), false);
+  }
+
+  /** Zooms the shared viewport about a screen point. */
+  zoomAt(sx, sy, factor) {
+    this.setViewport(zoomAt(this.viewport, sx, sy, factor));
+  }
+
+  /**
+   * The rectangle and part under a screen point: the selected rectangle's handles first, then its body (so an
+   * overlapped selection can still be dragged), then the topmost body.
+   * @returns {{target: GraspRect, hit: object} | null}
+   */
+  findTarget(sx, sy) {
+    const vp = this.viewport;
+    if (this.selected) {
+      const hit = hitTest(this.selected, vp, sx, sy, true);
+      if (hit) return { target: this.selected, hit };
+    }
+    for (let i = this.objects.length - 1; i >= 0; i--) {
+      const hit = hitTest(this.objects[i], vp, sx, sy, false);
+      if (hit) return { target: this.objects[i], hit };
+    }
+    return null;
+  }
+
+  /** The cursor a pointer at this screen point should show. */
+  cursorAt(sx, sy) {
+    if (this.drag) return this.drag.mode === 'pan' ? 'grabbing' : cursorFor(this.drag.hit, this.drag.target);
+    const found = this.findTarget(sx, sy);
+    return found ? cursorFor(found.hit, found.target) : 'default';
+  }
+
+  /**
+   * Starts a drag at a screen point. Left button: a handle of the selection resizes/rotates, a body selects
+   * and moves, empty space clears the selection and pans. Middle button always pans.
+   * @param {number} sx
+   * @param {number} sy
+   * @param {{button?:number, view?:string}} [opts]
+   */
+  pointerDown(sx, sy, { button = 0, view = null } = {}) {
+    const base = { startScreen: [sx, sy], startImage: toImage(this.viewport, sx, sy), view, started: false };
+    const found = button === 0 ? this.findTarget(sx, sy) : null;
+    if (!found) {
+      if (button === 0) this.setActive(null);
+      this.drag = { ...base, mode: 'pan', startViewport: { ...this.viewport } };
+      return;
+    }
+    const { target, hit } = found;
+    this.setActive(target);
+    const mode = hit.type;
+    const drag = { ...base, mode, hit, target, start: target.toJSON() };
+    if (mode === 'scale') {
+      // Keep the grab offset: the handle follows the pointer without jumping to it.
+      const [hx, hy] = localToWorld(target, (hit.hx * target.w) / 2, (hit.hy * target.h) / 2);
+      drag.grabOffset = [hx - base.startImage[0], hy - base.startImage[1]];
+    }
+    this.drag = drag;
+  }
+
+  /**
+   * Continues the drag (or only reports the hover cursor when none is in progress).
+   * @param {number} sx
+   * @param {number} sy
+   * @param {{shift?:boolean}} [opts] Shift snaps rotation to 15°
+   * @returns {string} the cursor to show
+   */
+  pointerMove(sx, sy, { shift = false } = {}) {
+    const drag = this.drag;
+    if (!drag) return this.cursorAt(sx, sy);
+    const [sx0, sy0] = drag.startScreen;
+    if (!drag.started && Math.hypot(sx - sx0, sy - sy0) < DRAG_THRESHOLD) return this.cursorAt(sx, sy);
+    drag.started = true;
+    if (drag.mode === 'pan') {
+      const v = drag.startViewport;
+      this.setViewport({ scale: v.scale, tx: v.tx + sx - sx0, ty: v.ty + sy - sy0 });
+      return 'grabbing';
+    }
+    const p = toImage(this.viewport, sx, sy);
+    const { target, start } = drag;
+    let event;
+    if (drag.mode === 'move') {
+      target.set({ cx: start.cx + p[0] - drag.startImage[0], cy: start.cy + p[1] - drag.startImage[1] });
+      event = 'object:moving';
+    } else if (drag.mode === 'scale') {
+      const to = [p[0] + drag.grabOffset[0], p[1] + drag.grabOffset[1]];
+      target.set(resizeRect(start, drag.hit.hx, drag.hit.hy, to));
+      event = 'object:scaling';
+    } else {
+      target.set({ angle: rotationAngle(start, drag.startImage, p, shift) });
+      event = 'object:rotating';
+    }
+    drag.changed = JSON.stringify(target.toJSON()) !== JSON.stringify(start);
+    this.emit(event, { target, view: drag.view });
+    this.renderAll();
+    return this.cursorAt(sx, sy);
+  }
+
+  /** Ends the drag; emits exactly one `object:modified` when the drag changed its rectangle. */
+  pointerUp() {
+    const drag = this.drag;
+    if (!drag) return;
+    this.drag = null;
+    if (drag.changed) {
+      const action = { move: 'drag', scale: 'scale', rotate: 'rotate' }[drag.mode];
+      this.emit('object:modified', { target: drag.target, action, view: drag.view });
+    }
+    this.renderAll();
+  }
+
+  /** Redraws every attached view (all of them show the same labels, so all change together). */
+  renderAll() {
+    for (const view of this.views) view.render();
+  }
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// DOM view (browser only: constructed by GraspCanvas.attach)
+// ---------------------------------------------------------------------------------------------------------------
+
+/** Drawing colours per class; fills are translucent so the image stays readable under the box. */
+export const COLORS = Object.freeze({
+  positive: { stroke: '#3ddc6f', fill: 'rgba(61, 220, 111, 0.14)' },
+  negative: { stroke: '#ff5a5a', fill: 'rgba(255, 90, 90, 0.14)' },
+});
+
+const HALO = 'rgba(0, 0, 0, 0.7)';
+
+/**
+ * One `<canvas>` showing a background image and the shared labels under the shared viewport. It keeps its
+ * backing store at device-pixel resolution, draws the image in image-pixel coordinates (with an optional
+ * brightness/contrast filter), and draws labels and handles in screen pixels so lines and handles keep their size.
+ */
+export class CanvasView {
+  /**
+   * @param {GraspCanvas} owner
+   * @param {HTMLCanvasElement} canvas
+   * @param {string} name
+   */
+  constructor(owner, canvas, name) {
+    this.owner = owner;
+    this.canvas = canvas;
+    this.name = name;
+    this.ctx = canvas.getContext('2d');
+    /** @type {CanvasImageSource|null} */
+    this.image = null;
+    this.placeholder = '';
+    this.filter = { brightness: 1, contrast: 1 };
+    this.width = 0; // CSS px
+    this.height = 0;
+    this.dpr = 1;
+    // Older engines lack ctx.filter; a CSS filter on the element then brightens the labels too, but still works.
+    this.canvasFilter = 'filter' in this.ctx;
+    this.#listen();
+    this.resize();
+  }
+
+  /** Sets the background image, or null with a short text to show instead (e.g. "no IR channel"). */
+  setImage(image, placeholder = '') {
+    this.image = image;
+    this.placeholder = image ? '' : placeholder;
+    this.render();
+  }
+
+  /** Brightness and contrast factors (1 = unchanged) applied to the image only. */
+  setFilter({ brightness = 1, contrast = 1 }) {
+    this.filter = { brightness, contrast };
+    if (!this.canvasFilter) this.canvas.style.filter = this.#filterString();
+    this.render();
+  }
+
+  /** Matches the backing store to the element's size; returns whether the size changed. */
+  resize() {
+    const rect = this.canvas.getBoundingClientRect();
+    const dpr = globalThis.devicePixelRatio || 1;
+    const changed = rect.width !== this.width || rect.height !== this.height || dpr !== this.dpr;
+    this.width = rect.width;
+    this.height = rect.height;
+    this.dpr = dpr;
+    this.canvas.width = Math.max(1, Math.round(rect.width * dpr));
+    this.canvas.height = Math.max(1, Math.round(rect.height * dpr));
+    this.render();
+    return changed;
+  }
+
+  /**
+   * Client (viewport) coordinates of an image point on this canvas — what a MouseEvent's clientX/clientY
+   * would be over it.
+   * @returns {{x:number, y:number, clientX:number, clientY:number}}
+   */
+  imageToClient(x, y) {
+    const r = this.canvas.getBoundingClientRect();
+    const [sx, sy] = toScreen(this.owner.viewport, x, y);
+    return { x: r.left + sx, y: r.top + sy, clientX: r.left + sx, clientY: r.top + sy };
+  }
+
+  /** Draws image, labels, handles and the live rotation angle. */
+  render() {
+    const { ctx, dpr, owner } = this;
+    const vp = owner.viewport;
+    const W = owner.imageWidth;
+    const H = owner.imageHeight;
+    ctx.setTransform(1, 0, 0, 1, 0, 0);
+    ctx.clearRect(0, 0, this.canvas.width, this.canvas.height);
+
+    // Image layer in image coordinates; pixel i covers [i − ½, i + ½].
+    ctx.setTransform(dpr * vp.scale, 0, 0, dpr * vp.scale, dpr * vp.tx, dpr * vp.ty);
+    if (this.image) {
+      ctx.imageSmoothingEnabled = vp.scale < 2; // show crisp pixels when zoomed in
+      if (this.canvasFilter) ctx.filter = this.#filterString();
+      ctx.drawImage(this.image, -0.5, -0.5, W, H);
+      if (this.canvasFilter) ctx.filter = 'none';
+    } else {
+      ctx.fillStyle = '#15171a';
+      ctx.fillRect(-0.5, -0.5, W, H);
+    }
+
+    // Overlay layer in CSS pixels.
+    ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+    if (!this.image) this.#drawFrame(vp, W, H);
+    if (this.placeholder) this.#drawPlaceholder(); // under the labels, which matter more
+    for (const obj of owner.objects) this.#drawRect(obj, vp, obj === owner.selected);
+    if (owner.selected) this.#drawHandles(owner.selected, vp);
+    if (owner.drag?.mode === 'rotate' && owner.drag.started) this.#drawAngle(owner.drag.target, vp);
+  }
+
+  #filterString() {
+    return `brightness(${this.filter.brightness}) contrast(${this.filter.contrast})`;
+  }
+
+  #drawFrame(vp, W, H) {
+    const [x0, y0] = toScreen(vp, -0.5, -0.5);
+    const [x1, y1] = toScreen(vp, W - 0.5, H - 0.5);
+    const ctx = this.ctx;
+    ctx.strokeStyle = '#3a3f46';
+    ctx.lineWidth = 1;
+    ctx.setLineDash([4, 4]);
+    ctx.strokeRect(x0, y0, x1 - x0, y1 - y0);
+    ctx.setLineDash([]);
+  }
+
+  #drawRect(obj, vp, selected) {
+    const ctx = this.ctx;
+    const color = COLORS[obj.kind] ?? COLORS.positive;
+    const pts = obj.corners().map(([x, y]) => toScreen(vp, x, y));
+    ctx.beginPath();
+    pts.forEach(([x, y], i) => (i ? ctx.lineTo(x, y) : ctx.moveTo(x, y)));
+    ctx.closePath();
+    ctx.fillStyle = color.fill;
+    ctx.fill();
+    // A dark halo under the coloured line keeps green boxes visible on the green ground-truth overlay.
+    const width = selected ? 2.5 : 1.75;
+    ctx.lineWidth = width + 2;
+    ctx.strokeStyle = HALO;
+    ctx.stroke();
+    ctx.lineWidth = width;
+    ctx.strokeStyle = color.stroke;
+    ctx.stroke();
+    // A dot on corner 0 shows where the corner order starts (v0→v1 is a gripper plate in Cornell data).
+    ctx.beginPath();
+    ctx.arc(pts[0][0], pts[0][1], 2.5, 0, TAU);
+    ctx.fillStyle = color.stroke;
+    ctx.fill();
+    if (obj.kind === 'positive') this.#drawGraspAxis(obj, vp, color.stroke);
+  }
+
+  /** The closing axis of a positive label, with short bars for the plates at both ends. */
+  #drawGraspAxis(obj, vp, stroke) {
+    const ctx = this.ctx;
+    const { theta, half } = graspAxis(obj);
+    const u = [Math.cos(theta), Math.sin(theta)];
+    const [cx, cy] = toScreen(vp, obj.cx, obj.cy);
+    const r = half * vp.scale;
+    const bar = 6;
+    ctx.beginPath();
+    ctx.moveTo(cx - u[0] * r, cy - u[1] * r);
+    ctx.lineTo(cx + u[0] * r, cy + u[1] * r);
+    for (const k of [-1, 1]) {
+      const ex = cx + k * u[0] * r;
+      const ey = cy + k * u[1] * r;
+      ctx.moveTo(ex + u[1] * bar, ey - u[0] * bar);
+      ctx.lineTo(ex - u[1] * bar, ey + u[0] * bar);
+    }
+    ctx.lineWidth = 3.5;
+    ctx.strokeStyle = HALO;
+    ctx.stroke();
+    ctx.lineWidth = 1.5;
+    ctx.strokeStyle = stroke;
+    ctx.stroke();
+    ctx.beginPath();
+    ctx.arc(cx, cy, 2, 0, TAU);
+    ctx.fillStyle = stroke;
+    ctx.fill();
+  }
+
+  #drawHandles(obj, vp) {
+    const ctx = this.ctx;
+    const { handles, rotate } = handlePositions(obj, vp);
+    ctx.lineWidth = 1;
+    ctx.strokeStyle = '#111';
+    ctx.fillStyle = '#f2f2f2';
+    ctx.beginPath();
+    ctx.moveTo(rotate.baseX, rotate.baseY);
+    ctx.lineTo(rotate.x, rotate.y);
+    ctx.strokeStyle = '#f2f2f2';
+    ctx.stroke();
+    ctx.strokeStyle = '#111';
+    const s = HANDLE_SIZE;
+    for (const h of handles) {
+      ctx.fillRect(h.x - s / 2, h.y - s / 2, s, s);
+      ctx.strokeRect(h.x - s / 2, h.y - s / 2, s, s);
+    }
+    ctx.beginPath();
+    ctx.arc(rotate.x, rotate.y, s / 2 + 1, 0, TAU);
+    ctx.fill();
+    ctx.stroke();
+  }
+
+  /** The live angle (degrees, the v0→v1 edge) beside the rotation knob while rotating. */
+  #drawAngle(obj, vp) {
+    const ctx = this.ctx;
+    const { rotate } = handlePositions(obj, vp);
+    const text = `${((obj.angle * 180) / Math.PI).toFixed(1)}°`;
+    ctx.font = '12px system-ui, sans-serif';
+    const w = ctx.measureText(text).width + 10;
+    const x = Math.min(Math.max(2, rotate.x + 12), this.width - w - 2);
+    const y = Math.min(Math.max(2, rotate.y - 22), this.height - 20);
+    ctx.fillStyle = 'rgba(0, 0, 0, 0.75)';
+    ctx.fillRect(x, y, w, 18);
+    ctx.fillStyle = '#fff';
+    ctx.textBaseline = 'middle';
+    ctx.fillText(text, x + 5, y + 9);
+  }
+
+  /** Why there is no image, in a pill at the top of the view (the middle is where labels usually are). */
+  #drawPlaceholder() {
+    const ctx = this.ctx;
+    ctx.font = '13px system-ui, sans-serif';
+    const w = ctx.measureText(this.placeholder).width + 16;
+    const x = (this.width - w) / 2;
+    ctx.fillStyle = 'rgba(42, 46, 51, 0.9)';
+    ctx.fillRect(x, 10, w, 22);
+    ctx.fillStyle = '#c3c8ce';
+    ctx.textBaseline = 'middle';
+    ctx.fillText(this.placeholder, x + 8, 21);
+  }
+
+  #point(e) {
+    const r = this.canvas.getBoundingClientRect();
+    return [e.clientX - r.left, e.clientY - r.top];
+  }
+
+  #listen() {
+    const el = this.canvas;
+    const owner = this.owner;
+    el.addEventListener('pointerdown', (e) => {
+      if (e.button !== 0 && e.button !== 1) return;
+      e.preventDefault();
+      // Leave a focused input (its change event applies it) so keyboard shortcuts reach the editor.
+      const active = el.ownerDocument.activeElement;
+      if (active && active !== el.ownerDocument.body && typeof active.blur === 'function') active.blur();
+      try {
+        el.setPointerCapture(e.pointerId); // the drag keeps going when the pointer leaves the canvas
+      } catch {
+        // synthetic events (tests) have no active pointer to capture; the drag still works inside the canvas
+      }
+      owner.pointerDown(...this.#point(e), { button: e.button, view: this.name });
+      el.style.cursor = owner.cursorAt(...this.#point(e));
+    });
+    el.addEventListener('pointermove', (e) => {
+      el.style.cursor = owner.pointerMove(...this.#point(e), { shift: e.shiftKey });
+    });
+    const end = (e) => {
+      if (el.hasPointerCapture?.(e.pointerId)) el.releasePointerCapture(e.pointerId);
+      owner.pointerUp();
+      el.style.cursor = owner.cursorAt(...this.#point(e));
+    };
+    el.addEventListener('pointerup', end);
+    el.addEventListener('pointercancel', end);
+    // Middle-button autoscroll would fight the pan.
+    el.addEventListener('mousedown', (e) => e.button === 1 && e.preventDefault());
+    el.addEventListener('contextmenu', (e) => e.preventDefault());
+    el.addEventListener(
+      'wheel',
+      (e) => {
+        e.preventDefault();
+        const lines = e.deltaMode === 1 ? 16 : e.deltaMode === 2 ? 400 : 1;
+        owner.zoomAt(...this.#point(e), Math.exp(-e.deltaY * lines * 0.0015));
+      },
+      { passive: false },
+    );
+  }
+}
