@@ -254,11 +254,7 @@ impl Store {
     }
 
     /// Records the ground truth: its images and graspable count, or the failure.
-    pub fn set_ground_truth(
-        &self,
-        id: i64,
-        outcome: GroundTruthOutcome,
-    ) -> Result<()> {
+    pub fn set_ground_truth(&self, id: i64, outcome: GroundTruthOutcome) -> Result<()> {
         let mut conn = self.conn();
         let tx = conn.transaction()?;
         let n = match &outcome {
@@ -369,12 +365,15 @@ fn migrate(conn: &mut Connection) -> Result<()> {
     Ok(())
 }
 
+/// Inserts labels after the scene's existing ones, keeping their order.
 fn insert_labels(conn: &Connection, scene: i64, labels: &[Label]) -> Result<()> {
+    let start: i64 =
+        conn.query_row("SELECT COALESCE(MAX(position) + 1, 0) FROM labels WHERE scene_id = ?1", [scene], |r| r.get(0))?;
     let mut st =
         conn.prepare_cached("INSERT INTO labels (scene_id, position, class, points) VALUES (?1, ?2, ?3, ?4)")?;
     for (i, l) in labels.iter().enumerate() {
         let pts = serde_json::to_string(&l.rect.points).map_err(|e| StoreError::Corrupt(e.to_string()))?;
-        st.execute(params![scene, i as i64, l.class.as_str(), pts])?;
+        st.execute(params![scene, start + i as i64, l.class.as_str(), pts])?;
     }
     Ok(())
 }

@@ -4,6 +4,7 @@
 
 mod error;
 mod labels;
+mod pages;
 mod scenes;
 
 use std::net::SocketAddr;
@@ -135,6 +136,8 @@ impl AppState {
 pub fn router(state: AppState) -> Router {
     let max_body = state.config().max_body;
     Router::new()
+        .route("/", get(pages::index))
+        .route("/static/{file}", get(pages::asset))
         .route("/healthz", get(|| async { "ok" }))
         .route("/readyz", get(readyz))
         .route("/api/scenes", get(scenes::list).post(scenes::upload))

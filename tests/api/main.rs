@@ -1,0 +1,5 @@
+//! HTTP integration tests: the real router over real SQLite files in temp dirs.
+
+mod fixtures;
+mod labels;
+mod scenes;
