@@ -352,6 +352,24 @@ fn parse_npy_header(bytes: &[u8]) -> Result<NpyHeader, ImagingError> {
     Ok(NpyHeader { descr, fortran, shape, data_offset: end })
 }
 
+/// Reads a C-ordered little-endian float32 `.npy` array: `(shape, values)`.
+pub fn read_npy_f32(bytes: &[u8]) -> Result<(Vec<usize>, Vec<f32>), ImagingError> {
+    if !is_npy(bytes) {
+        return Err(npy_err("not a .npy file"));
+    }
+    let h = parse_npy_header(bytes)?;
+    if h.descr != "<f4" || h.fortran {
+        return Err(npy_err(format!("dtype {:?} (fortran {}); expected C-ordered <f4", h.descr, h.fortran)));
+    }
+    let n: usize = h.shape.iter().product();
+    let data = &bytes[h.data_offset..];
+    if data.len() < n * 4 {
+        return Err(npy_err(format!("data holds {} bytes, shape needs {}", data.len(), n * 4)));
+    }
+    let values = data[..n * 4].chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+    Ok((h.shape, values))
+}
+
 fn decode_npy_depth(bytes: &[u8], scale: f64, limits: Limits) -> Result<DepthImage, ImagingError> {
     let h = parse_npy_header(bytes)?;
     let (height, width) = match h.shape.as_slice() {
@@ -421,9 +439,14 @@ fn metres_to_units(v: f64, scale: f64) -> Result<u16, String> {
 }
 
 fn encode(img: DynamicImage) -> Result<Vec<u8>, ImagingError> {
-    let mut out = Cursor::new(Vec::new());
-    img.write_to(&mut out, ImageFormat::Png).map_err(|e| ImagingError::Encode(e.to_string()))?;
-    Ok(out.into_inner())
+    use image::ImageEncoder;
+    use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+    let mut out = Vec::new();
+    // Fast compression: encoding sits on the upload path, and files stay within ~10 % of the default's size.
+    let enc = PngEncoder::new_with_quality(&mut out, CompressionType::Fast, FilterType::Adaptive);
+    enc.write_image(img.as_bytes(), img.width(), img.height(), img.color().into())
+        .map_err(|e| ImagingError::Encode(e.to_string()))?;
+    Ok(out)
 }
 
 /// Encodes 8-bit grey pixels as PNG.

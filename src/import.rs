@@ -105,6 +105,7 @@ pub fn read_dir(dir: &Path, folder: &str, defaults: Camera) -> Result<Vec<(Strin
             })
             .collect::<Result<Vec<_>, _>>()?;
         let ir = read_opt(&at(".ir.png"))?;
+        let clean_depth = read_opt(&at(".depth-clean.png"))?;
         out.push((
             name.clone(),
             SceneInput {
@@ -116,6 +117,7 @@ pub fn read_dir(dir: &Path, folder: &str, defaults: Camera) -> Result<Vec<(Strin
                 depth_scale: Some(cam.depth_scale),
                 fx: Some(cam.fx),
                 labels,
+                clean_depth,
             },
         ));
     }

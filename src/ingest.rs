@@ -28,6 +28,8 @@ pub struct SceneInput {
     pub fx: Option<f64>,
     /// Labels to store with the scene (already validated against its size).
     pub labels: Vec<Label>,
+    /// The exact, noise-free depth of a synthetic scene (16-bit PNG), kept for evaluation.
+    pub clean_depth: Option<Vec<u8>>,
 }
 
 /// Why a scene could not be ingested.
@@ -80,6 +82,11 @@ pub fn prepare(input: SceneInput, limits: Limits) -> Result<NewScene, IngestErro
         images.push(("ir".into(), imaging::png_gray8(ir.width, ir.height, ir.to_gray8())?));
         images.push(("ir_raw".into(), bytes));
     }
+    if let Some(bytes) = input.clean_depth {
+        let clean = imaging::decode_depth(&bytes, depth_scale, limits)?;
+        imaging::check_same_size("depth_clean", clean.width, clean.height, &depth)?;
+        images.push(("depth_clean".into(), clean.to_png16()?));
+    }
     if let Some(bytes) = input.rgb {
         let rgb = imaging::decode_rgb(&bytes, limits)?;
         imaging::check_same_size("rgb", rgb.width(), rgb.height(), &depth)?;
@@ -112,4 +119,33 @@ pub fn run_ground_truth(store: &Store, id: i64) -> Result<(), StoreError> {
         Ok((vec![("mask".to_string(), mask), ("gt".to_string(), overlay)], gt.count() as i64))
     })();
     store.set_ground_truth(id, outcome)
+}
+
+/// The upload of a rendered synthetic scene (images encoded, labels included).
+pub fn synth_input(scene: &crate::synth::SynthScene, name: &str, folder: &str) -> Result<SceneInput, IngestError> {
+    Ok(SceneInput {
+        name: Some(name.into()),
+        folder: Some(folder.into()),
+        depth: scene.depth.to_png16()?,
+        ir: Some(imaging::png_gray8(scene.ir.width, scene.ir.height, scene.ir.to_gray8())?),
+        rgb: Some(imaging::png_rgb8(scene.rgb.clone())?),
+        depth_scale: Some(scene.depth_scale),
+        fx: Some(scene.fx),
+        labels: scene.labels.clone(),
+        clean_depth: Some(scene.clean_depth.to_png16()?),
+    })
+}
+
+/// The seed of the built-in demo scenes.
+pub const DEMO_SEED: u64 = 2017;
+/// How many demo scenes a new data folder gets.
+pub const DEMO_SCENES: usize = 12;
+
+/// Renders and stores demo scene `index` in the folder `demo`; returns its id.
+pub fn insert_demo_scene(store: &Store, index: usize) -> Result<i64, IngestError> {
+    let params = crate::synth::SynthParams::default();
+    let scene = crate::synth::render(crate::synth::scene_seed(DEMO_SEED, index), &params);
+    let input = synth_input(&scene, &format!("bin-{:02}", index + 1), "demo")?;
+    let new = prepare(input, Limits::default())?;
+    Ok(store.insert_scene(&new)?.id)
 }

@@ -6,6 +6,9 @@
 //! IR-Depth Images Using CNNs", Bonn 2017) and `SPEC.md`.
 
 pub mod camera;
+pub mod classifier;
+pub mod dataset;
+pub mod evaluate;
 pub mod geometry;
 pub mod gripper;
 pub mod ground_truth;
@@ -13,5 +16,9 @@ pub mod imaging;
 pub mod import;
 pub mod ingest;
 pub mod labels;
+pub mod patch;
+pub mod poses;
+pub mod rng;
 pub mod store;
+pub mod synth;
 pub mod web;

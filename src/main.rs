@@ -26,6 +26,93 @@ enum Command {
     Serve(ServeArgs),
     /// Load a folder of scenes (images + labels) into a store.
     Import(ImportArgs),
+    /// Render synthetic bin scenes with exact labels.
+    Synth(SynthArgs),
+    /// Export training and validation patches from a store's labelled scenes (SPEC §5).
+    Dataset(DatasetArgs),
+    /// Evaluate a model through tract on held-out scenes: the thesis's Tables 3.1 and 3.2.
+    Eval(EvalArgs),
+    /// Run an ONNX model through tract on numpy inputs (patches [P, C, 224, 224], poses [P, N, 3]).
+    ScoreNpy(ScoreNpyArgs),
+}
+
+#[derive(Args)]
+struct EvalArgs {
+    /// Data folder of the store.
+    #[arg(long, env = "GRASPLAB_DATA", default_value = "./grasplab-data")]
+    data: PathBuf,
+    /// Model name (a file MODELS/NAME.onnx with its card NAME.json).
+    #[arg(long)]
+    model: String,
+    /// Models folder.
+    #[arg(long, default_value = "./models")]
+    models: PathBuf,
+    /// Every labelled scene (for a store never trained on), not only the validation split.
+    #[arg(long)]
+    all: bool,
+    /// The split's validation fraction (as given to `dataset`).
+    #[arg(long, default_value_t = 0.15)]
+    val_fraction: f64,
+    /// The split's and the patches' seed (as given to `dataset`).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Also write the report as JSON.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+#[derive(Args)]
+struct ScoreNpyArgs {
+    /// The .onnx file (its card beside it).
+    #[arg(long)]
+    model: PathBuf,
+    /// float32 [P, C, 224, 224].
+    #[arg(long)]
+    patches: PathBuf,
+    /// float32 [P, N, 3].
+    #[arg(long)]
+    poses: PathBuf,
+    /// Output float32 [P, N].
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct DatasetArgs {
+    /// Data folder of the store.
+    #[arg(long, env = "GRASPLAB_DATA", default_value = "./grasplab-data")]
+    data: PathBuf,
+    /// Output folder (index.json, train/, val/).
+    #[arg(long)]
+    out: PathBuf,
+    /// Fraction of scenes held out for validation.
+    #[arg(long, default_value_t = 0.15)]
+    val_fraction: f64,
+    /// Seed of the split and of the random patches.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Poses kept per patch.
+    #[arg(long, default_value_t = 128)]
+    max_poses: usize,
+}
+
+#[derive(Args)]
+struct SynthArgs {
+    /// Output folder (created).
+    #[arg(long)]
+    out: PathBuf,
+    /// Number of scenes.
+    #[arg(long, default_value_t = 12)]
+    scenes: usize,
+    /// Seed; the same seed gives the same scenes.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Image width.
+    #[arg(long, default_value_t = 640)]
+    width: u32,
+    /// Image height.
+    #[arg(long, default_value_t = 480)]
+    height: u32,
 }
 
 #[derive(Args)]
@@ -220,12 +307,117 @@ fn run_import(a: ImportArgs) -> Result<(), String> {
     Ok(())
 }
 
+fn run_synth(a: SynthArgs) -> Result<(), String> {
+    if a.width < 64 || a.height < 64 || a.width > 4096 || a.height > 4096 {
+        return Err(format!("size {}×{} must be between 64 and 4096 on each side", a.width, a.height));
+    }
+    let params = grasplab::synth::SynthParams { width: a.width, height: a.height, ..Default::default() };
+    let start = Instant::now();
+    for i in 0..a.scenes {
+        let name = format!("scene-{:04}", i + 1);
+        let scene = grasplab::synth::render(grasplab::synth::scene_seed(a.seed, i), &params);
+        grasplab::synth::write_scene(&a.out, &name, &scene).map_err(|e| format!("{}: {e}", a.out.display()))?;
+        let pos = scene.labels.iter().filter(|l| l.class == grasplab::labels::LabelClass::Positive).count();
+        println!("{name}: {pos} positive, {} negative labels", scene.labels.len() - pos);
+    }
+    println!("{} scenes in {} ({:.1} s)", a.scenes, a.out.display(), start.elapsed().as_secs_f64());
+    Ok(())
+}
+
+/// Draws a one-line progress bar on stderr.
+fn progress_bar(done: usize, total: usize, started: Instant) {
+    let width = 30;
+    let filled = (done * width).checked_div(total).unwrap_or(width);
+    eprint!(
+        "\r[{}{}] {done}/{total} scenes, {:.0} s",
+        "#".repeat(filled),
+        " ".repeat(width - filled),
+        started.elapsed().as_secs_f64()
+    );
+    if done == total {
+        eprintln!();
+    }
+}
+
+fn run_dataset(a: DatasetArgs) -> Result<(), String> {
+    if !(0.0..1.0).contains(&a.val_fraction) {
+        return Err(format!("--val-fraction must be in [0, 1), got {}", a.val_fraction));
+    }
+    let store = grasplab::store::Store::open_dir(&a.data).map_err(|e| e.to_string())?;
+    let opts = grasplab::dataset::Options {
+        val_fraction: a.val_fraction,
+        seed: a.seed,
+        max_poses: a.max_poses,
+        ..Default::default()
+    };
+    let started = Instant::now();
+    let s = grasplab::dataset::export(&store, &a.out, &opts, |d, t| progress_bar(d, t, started))
+        .map_err(|e| e.to_string())?;
+    println!(
+        "train: {} scenes, {} patches, {} poses; val: {} scenes, {} patches, {} poses → {}",
+        s.train_scenes.len(),
+        s.train.0,
+        s.train.1,
+        s.val_scenes.len(),
+        s.val.0,
+        s.val.1,
+        a.out.display()
+    );
+    Ok(())
+}
+
+fn run_eval(a: EvalArgs) -> Result<(), String> {
+    let store = grasplab::store::Store::open_dir(&a.data).map_err(|e| e.to_string())?;
+    let model =
+        grasplab::classifier::Model::load(&a.models.join(format!("{}.onnx", a.model))).map_err(|e| e.to_string())?;
+    let labelled: Vec<i64> =
+        store.scenes().map_err(|e| e.to_string())?.into_iter().filter(|s| s.label_count > 0).map(|s| s.id).collect();
+    let scenes = if a.all { labelled } else { grasplab::dataset::split_scenes(&labelled, a.val_fraction, a.seed).1 };
+    if scenes.is_empty() {
+        return Err(format!("{} has no labelled scene to evaluate", a.data.display()));
+    }
+    let opts = grasplab::dataset::Options { seed: a.seed, ..Default::default() };
+    let started = Instant::now();
+    let report = grasplab::evaluate::evaluate(&store, &model, &scenes, &opts).map_err(|e| e.to_string())?;
+    println!("{}", grasplab::evaluate::format_tables(&a.model, &report));
+    println!("({:.1} s)", started.elapsed().as_secs_f64());
+    if let Some(p) = &a.json {
+        write(p, serde_json::to_string_pretty(&report).unwrap_or_default().as_bytes())?;
+    }
+    Ok(())
+}
+
+fn run_score_npy(a: ScoreNpyArgs) -> Result<(), String> {
+    let model = grasplab::classifier::Model::load(&a.model).map_err(|e| e.to_string())?;
+    let (ps, patches) = imaging::read_npy_f32(&read(&a.patches)?).map_err(|e| e.to_string())?;
+    let (qs, poses) = imaging::read_npy_f32(&read(&a.poses)?).map_err(|e| e.to_string())?;
+    let size = grasplab::patch::INPUT_SIZE * grasplab::patch::INPUT_SIZE;
+    let c = model.channels.len();
+    if ps.len() != 4 || ps[1] != c || ps[2] * ps[3] != size || qs.len() != 3 || qs[0] != ps[0] || qs[2] != 3 {
+        return Err(format!("shapes {ps:?} and {qs:?} do not fit [P, {c}, 224, 224] and [P, N, 3]"));
+    }
+    let (p, n) = (ps[0], qs[1]);
+    let mut out = Vec::with_capacity(p * n);
+    for i in 0..p {
+        let chans: Vec<&[f32]> = (0..c).map(|k| &patches[(i * c + k) * size..(i * c + k + 1) * size]).collect();
+        let q: Vec<(f32, f32, f32)> = poses[i * n * 3..(i + 1) * n * 3].chunks(3).map(|v| (v[0], v[1], v[2])).collect();
+        out.extend(model.score(&chans, &q).map_err(|e| e.to_string())?);
+    }
+    let bytes: Vec<u8> = out.iter().flat_map(|v| v.to_le_bytes()).collect();
+    write(&a.out, &imaging::npy_bytes("<f4", &[p, n], &bytes))
+}
+
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    // With no arguments, serve: `cargo run --release` is the two-command start.
+    let cli = if std::env::args_os().len() <= 1 { Cli::parse_from(["grasplab", "serve"]) } else { Cli::parse() };
     let result = match cli.command {
         Command::Gt(a) => run_gt(a),
         Command::Serve(a) => run_serve(a),
         Command::Import(a) => run_import(a),
+        Command::Synth(a) => run_synth(a),
+        Command::Dataset(a) => run_dataset(a),
+        Command::Eval(a) => run_eval(a),
+        Command::ScoreNpy(a) => run_score_npy(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

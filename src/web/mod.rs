@@ -122,6 +122,28 @@ impl AppState {
         });
     }
 
+    /// Seeds an empty store with the synthetic demo scenes, in the background: each scene
+    /// shows up as soon as it is rendered, its ground truth follows.
+    pub async fn seed_demo_if_empty(&self) -> Result<bool, AppError> {
+        if !self.inner.config.demo || self.blocking(|s| Ok(s.scenes()?.len())).await? > 0 {
+            return Ok(false);
+        }
+        let state = self.clone();
+        tokio::spawn(async move {
+            for i in 0..crate::ingest::DEMO_SCENES {
+                match state.blocking(move |s| Ok(crate::ingest::insert_demo_scene(s, i)?)).await {
+                    Ok(id) => state.queue_ground_truth(id),
+                    Err(e) => {
+                        tracing::warn!(detail = %e.detail, "demo scene not stored");
+                        return;
+                    }
+                }
+            }
+            tracing::info!(scenes = crate::ingest::DEMO_SCENES, "demo scenes seeded");
+        });
+        Ok(true)
+    }
+
     /// Re-queues scenes whose ground truth was pending when the server last stopped.
     pub async fn resume_pending(&self) -> Result<usize, AppError> {
         let ids = self.blocking(|s| Ok(s.pending_ground_truth()?)).await?;
@@ -174,6 +196,9 @@ pub async fn serve(
 ) -> std::io::Result<()> {
     if let Err(e) = state.resume_pending().await {
         tracing::warn!(detail = %e.detail, "could not resume pending ground truth");
+    }
+    if let Err(e) = state.seed_demo_if_empty().await {
+        tracing::warn!(detail = %e.detail, "could not seed demo scenes");
     }
     axum::serve(listener, router(state)).with_graceful_shutdown(shutdown).await
 }

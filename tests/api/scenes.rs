@@ -134,7 +134,7 @@ async fn npy_depth_uploads() {
     let r = server.upload(&[("depth", npy)]).await;
     assert_eq!(r.status, StatusCode::CREATED);
     let id = r.json()["id"].as_i64().unwrap();
-    assert_eq!(server.wait_ready(id).await["graspable_pixels"].as_i64().unwrap() > 0, true);
+    assert!(server.wait_ready(id).await["graspable_pixels"].as_i64().unwrap() > 0);
 }
 
 #[tokio::test]

@@ -31,10 +31,10 @@ fn reference_pose(d: &DepthImage, p: &Params, px: i64, py: i64, theta: f64) -> b
                 if qx < 0 || qy < 0 || qx >= d.width as i64 || qy >= d.height as i64 {
                     return false;
                 }
-                if let Some(zq) = d.metres(qx as u32, qy as u32) {
-                    if zq < z + g.epsilon {
-                        return false;
-                    }
+                if let Some(zq) = d.metres(qx as u32, qy as u32)
+                    && zq < z + g.epsilon
+                {
+                    return false;
                 }
             }
         }
@@ -126,7 +126,7 @@ fn ridge_is_graspable_across_it() {
     let gt = ground_truth::compute(&d, &Params::default(), true).unwrap();
     let angles = gt.positive_angles(37, 30);
     assert!(angles.contains(&0.0), "{angles:?}");
-    assert!(angles.iter().all(|&a| a < 0.6 || a > PI - 0.6), "{angles:?}");
+    assert!(angles.iter().all(|&a| !(0.6..=PI - 0.6).contains(&a)), "{angles:?}");
     assert!(gt.mask[30 * 80 + 37]);
     // The floor far from the ridge is not.
     assert!(!gt.mask[30 * 80 + 5]);

@@ -1,0 +1,308 @@
+//! Patches: size from depth, smart margins, the cropper, and the one crop-and-resize used by
+//! both the dataset export and the server (SPEC §5, thesis Algorithms 3.2–3.4).
+
+use crate::geometry::RotatedRect;
+use crate::imaging::{DepthImage, IrImage};
+use crate::rng::Rng;
+
+/// The network's input side in pixels (SPEC §6).
+pub const INPUT_SIZE: usize = 224;
+
+/// The depth at `(x, y)` for sizing a patch: the reading there, else the mean of the valid
+/// readings in a 7×7 window, widened by 2 px until one is found (SPEC §5). `None` only for
+/// an image without any reading.
+pub fn center_depth(depth: &DepthImage, x: f64, y: f64) -> Option<f64> {
+    let (w, h) = (depth.width as i64, depth.height as i64);
+    let (xi, yi) = ((x.round() as i64).clamp(0, w - 1), (y.round() as i64).clamp(0, h - 1));
+    if let Some(z) = depth.metres(xi as u32, yi as u32) {
+        return Some(z);
+    }
+    let mut r = 3i64;
+    loop {
+        let (mut sum, mut n) = (0.0, 0usize);
+        for yy in (yi - r).max(0)..=(yi + r).min(h - 1) {
+            for xx in (xi - r).max(0)..=(xi + r).min(w - 1) {
+                if let Some(z) = depth.metres(xx as u32, yy as u32) {
+                    sum += z;
+                    n += 1;
+                }
+            }
+        }
+        if n > 0 {
+            return Some(sum / n as f64);
+        }
+        if r > w.max(h) {
+            return None;
+        }
+        r += 2;
+    }
+}
+
+/// The patch side in image pixels, `wp = fx·2·stroke/z` (SPEC §5).
+pub fn patch_side(fx: f64, stroke: f64, z: f64) -> f64 {
+    fx * 2.0 * stroke / z
+}
+
+/// How far a crop centre may slide from the label's centre in each direction while the label
+/// keeps at least the safe margin from every side (thesis Algorithm 3.2), in image pixels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Margins {
+    /// Towards −x.
+    pub left: f64,
+    /// Towards +x.
+    pub right: f64,
+    /// Towards −y.
+    pub up: f64,
+    /// Towards +y.
+    pub down: f64,
+}
+
+/// Smart margins of `rect` in a `side`×`side` patch centred on it with safe margin `m`. A
+/// label too large to keep its margin gets zero slide on that axis.
+pub fn smart_margins(rect: &RotatedRect, side: f64, m: f64) -> Margins {
+    let (x0, y0, x1, y1) = rect.bounds();
+    let [cx, cy] = rect.center();
+    let half = side / 2.0;
+    // The crop centre c keeps the label inside with margin m iff x1 − half + m ≤ c ≤ x0 + half − m.
+    let axis = |lo: f64, hi: f64, c: f64| {
+        let (cmin, cmax) = (hi - half + m, lo + half - m);
+        if cmin > cmax { (0.0, 0.0) } else { ((c - cmin).max(0.0), (cmax - c).max(0.0)) }
+    };
+    let (left, right) = axis(x0, x1, cx);
+    let (up, down) = axis(y0, y1, cy);
+    Margins { left, right, up, down }
+}
+
+/// The safe margin for a label (SPEC §5): 10 % of the label's size for positives, 0 for negatives.
+pub fn safe_margin(rect: &RotatedRect, positive: bool) -> f64 {
+    if positive { 0.1 * rect.width().max(rect.height()) } else { 0.0 }
+}
+
+/// A square crop of the image: centre and side in image pixels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Crop {
+    /// Centre x.
+    pub cx: f64,
+    /// Centre y.
+    pub cy: f64,
+    /// Side.
+    pub side: f64,
+}
+
+impl Crop {
+    /// The cropper (thesis Algorithm 3.3, with the y typo fixed): slides a crop that overflows
+    /// the image back inside and returns it with its actual centre. A crop larger than the
+    /// image is centred on it.
+    pub fn inside(cx: f64, cy: f64, side: f64, width: u32, height: u32) -> Crop {
+        let fit = |c: f64, extent: f64| {
+            let (lo, hi) = (side / 2.0, extent - side / 2.0);
+            if lo > hi { extent / 2.0 } else { c.clamp(lo, hi) }
+        };
+        // The image spans [−0.5, W−0.5] around pixel centres; a crop may use all of it.
+        Crop { cx: fit(cx + 0.5, width as f64) - 0.5, cy: fit(cy + 0.5, height as f64) - 0.5, side }
+    }
+
+    /// Pixels of the network input per image pixel.
+    pub fn scale(&self) -> f64 {
+        INPUT_SIZE as f64 / self.side
+    }
+
+    /// Image coordinates → patch coordinates (pixel centres at integers in both).
+    pub fn to_patch(&self, x: f64, y: f64) -> (f64, f64) {
+        let k = self.scale();
+        let half = (INPUT_SIZE as f64 - 1.0) / 2.0;
+        ((x - self.cx) * k + half, (y - self.cy) * k + half)
+    }
+
+    /// Patch coordinates → image coordinates.
+    pub fn to_image(&self, u: f64, v: f64) -> (f64, f64) {
+        let k = self.scale();
+        let half = (INPUT_SIZE as f64 - 1.0) / 2.0;
+        ((u - half) / k + self.cx, (v - half) / k + self.cy)
+    }
+
+    /// A rectangle in patch coordinates.
+    pub fn rect_to_patch(&self, r: &RotatedRect) -> RotatedRect {
+        RotatedRect {
+            points: r.points.map(|[x, y]| {
+                let (u, v) = self.to_patch(x, y);
+                [u, v]
+            }),
+        }
+    }
+}
+
+/// A random crop for a label (thesis Algorithm 3.4): the centre sampled inside the smart
+/// margins, then the cropper.
+pub fn random_crop(rect: &RotatedRect, side: f64, positive: bool, width: u32, height: u32, rng: &mut Rng) -> Crop {
+    let m = smart_margins(rect, side, safe_margin(rect, positive));
+    let [cx, cy] = rect.center();
+    let x = rng.range(cx - m.left, cx + m.right);
+    let y = rng.range(cy - m.up, cy + m.down);
+    Crop::inside(x, y, side, width, height)
+}
+
+/// Bilinear sample of a row-major `w`×`h` f32 image at `(x, y)`, clamped at the borders.
+fn bilinear(img: &[f32], w: usize, h: usize, x: f64, y: f64) -> f32 {
+    let x = x.clamp(0.0, (w - 1) as f64);
+    let y = y.clamp(0.0, (h - 1) as f64);
+    let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+    let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+    let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
+    let top = img[y0 * w + x0] * (1.0 - fx) + img[y0 * w + x1] * fx;
+    let bottom = img[y1 * w + x0] * (1.0 - fx) + img[y1 * w + x1] * fx;
+    top * (1.0 - fy) + bottom * fy
+}
+
+/// The image window a crop covers, in whole pixels, clamped to the image.
+fn window(crop: &Crop, w: u32, h: u32) -> (usize, usize, usize, usize) {
+    let half = crop.side / 2.0;
+    let x0 = (crop.cx - half).floor().max(0.0) as usize;
+    let y0 = (crop.cy - half).floor().max(0.0) as usize;
+    let x1 = ((crop.cx + half).ceil() as usize).min(w as usize - 1);
+    let y1 = ((crop.cy + half).ceil() as usize).min(h as usize - 1);
+    (x0, y0, x1, y1)
+}
+
+/// Normalises a window to [0, 255] by its own min and max (SPEC §1, per patch): `near_high`
+/// inverts, so that for depth near is bright; `None` values (no reading) become 0.
+fn normalise(values: &[Option<f32>], near_high: bool) -> Vec<f32> {
+    let (lo, hi) =
+        values.iter().flatten().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+    let span = if hi > lo { hi - lo } else { 1.0 };
+    values
+        .iter()
+        .map(|v| match v {
+            None => 0.0,
+            Some(v) if near_high => 255.0 * (hi - v) / span,
+            Some(v) => 255.0 * (v - lo) / span,
+        })
+        .collect()
+}
+
+/// Crops one channel and resizes it bilinearly to `INPUT_SIZE`², values in [0, 255].
+fn resample(full: &[Option<f32>], w: u32, h: u32, crop: &Crop, near_high: bool) -> Vec<f32> {
+    let (x0, y0, x1, y1) = window(crop, w, h);
+    let (ww, wh) = (x1 - x0 + 1, y1 - y0 + 1);
+    let mut win = Vec::with_capacity(ww * wh);
+    for y in y0..=y1 {
+        win.extend_from_slice(&full[y * w as usize + x0..=y * w as usize + x1]);
+    }
+    let norm = normalise(&win, near_high);
+    let mut out = Vec::with_capacity(INPUT_SIZE * INPUT_SIZE);
+    for v in 0..INPUT_SIZE {
+        for u in 0..INPUT_SIZE {
+            let (x, y) = crop.to_image(u as f64, v as f64);
+            out.push(bilinear(&norm, ww, wh, x - x0 as f64, y - y0 as f64));
+        }
+    }
+    out
+}
+
+/// The network's channels for one crop, each `INPUT_SIZE`² values in [0, 255], row-major:
+/// IR first (when given), then depth — normalised per patch, depth near = bright, no reading = 0.
+pub fn extract(depth: &DepthImage, ir: Option<&IrImage>, crop: &Crop) -> Vec<Vec<f32>> {
+    let mut channels = Vec::with_capacity(2);
+    if let Some(ir) = ir {
+        let vals: Vec<Option<f32>> = ir.data.iter().map(|&v| Some(v as f32)).collect();
+        channels.push(resample(&vals, ir.width, ir.height, crop, false));
+    }
+    let vals: Vec<Option<f32>> = depth.units.iter().map(|&u| (u != 0).then_some(u as f32)).collect();
+    channels.push(resample(&vals, depth.width, depth.height, crop, true));
+    channels
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn margins_keep_the_label_inside_with_its_margin() {
+        let mut rng = Rng::new(7);
+        for _ in 0..500 {
+            let r = RotatedRect::from_center(
+                rng.range(60.0, 580.0),
+                rng.range(60.0, 420.0),
+                rng.range(4.0, 30.0),
+                rng.range(4.0, 30.0),
+                rng.range(0.0, 3.2),
+            );
+            let side = rng.range(40.0, 120.0);
+            let positive = rng.unit() < 0.5;
+            let m = safe_margin(&r, positive);
+            let mg = smart_margins(&r, side, m);
+            let [cx, cy] = r.center();
+            let (x0, y0, x1, y1) = r.bounds();
+            // Every allowed centre keeps the label at least m from every side.
+            for (dx, dy) in [(-mg.left, -mg.up), (mg.right, mg.down), (-mg.left, mg.down), (mg.right, -mg.up)] {
+                let (px, py) = (cx + dx, cy + dy);
+                let h = side / 2.0;
+                if mg.left + mg.right > 0.0 {
+                    assert!(x0 - (px - h) >= m - 1e-9 && (px + h) - x1 >= m - 1e-9);
+                }
+                if mg.up + mg.down > 0.0 {
+                    assert!(y0 - (py - h) >= m - 1e-9 && (py + h) - y1 >= m - 1e-9);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn cropper_never_leaves_the_image() {
+        let mut rng = Rng::new(3);
+        for _ in 0..2000 {
+            let side = rng.range(10.0, 700.0);
+            let c = Crop::inside(rng.range(-100.0, 800.0), rng.range(-100.0, 600.0), side, 640, 480);
+            if side <= 480.0 {
+                assert!(c.cx - side / 2.0 >= -0.5 - 1e-9 && c.cx + side / 2.0 <= 639.5 + 1e-9, "{c:?}");
+                assert!(c.cy - side / 2.0 >= -0.5 - 1e-9 && c.cy + side / 2.0 <= 479.5 + 1e-9, "{c:?}");
+            }
+            let (u, v) = c.to_patch(c.cx, c.cy);
+            assert!((u - 111.5).abs() < 1e-9 && (v - 111.5).abs() < 1e-9);
+            let (x, y) = c.to_image(17.0, 200.0);
+            let (u, v) = c.to_patch(x, y);
+            assert!((u - 17.0).abs() < 1e-9 && (v - 200.0).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn extract_normalises_and_keeps_geometry() {
+        // A bright spot in IR and a near block in depth at (100, 80).
+        let (w, h) = (200u32, 160u32);
+        let mut units = vec![700u16; (w * h) as usize];
+        let mut ir = vec![10u16; (w * h) as usize];
+        for y in 75..86 {
+            for x in 95..106 {
+                units[(y * w + x) as usize] = 650;
+                ir[(y * w + x) as usize] = 200;
+            }
+        }
+        let depth = DepthImage::new(w, h, units, 0.001);
+        let ir = IrImage { width: w, height: h, data: ir, bits: 8 };
+        let crop = Crop::inside(100.0, 80.0, 56.0, w, h);
+        let ch = extract(&depth, Some(&ir), &crop);
+        assert_eq!(ch.len(), 2);
+        let at = |c: &Vec<f32>, x: f64, y: f64| {
+            let (u, v) = crop.to_patch(x, y);
+            c[v.round() as usize * INPUT_SIZE + u.round() as usize]
+        };
+        assert!((at(&ch[0], 100.0, 80.0) - 255.0).abs() < 1e-3);
+        assert!(at(&ch[0], 80.0, 60.0).abs() < 1e-3);
+        assert!((at(&ch[1], 100.0, 80.0) - 255.0).abs() < 1e-3, "near is bright");
+        assert!(at(&ch[1], 80.0, 60.0).abs() < 1e-3);
+        assert!(ch.iter().all(|c| c.len() == INPUT_SIZE * INPUT_SIZE && c.iter().all(|v| (0.0..=255.0).contains(v))));
+    }
+
+    #[test]
+    fn center_depth_widens_over_holes() {
+        let mut d = DepthImage::new(20, 20, vec![500; 400], 0.001);
+        for y in 5..15 {
+            for x in 5..15 {
+                d.units[y * 20 + x] = 0;
+            }
+        }
+        assert_eq!(center_depth(&d, 10.0, 10.0), Some(0.5));
+        assert_eq!(center_depth(&DepthImage::new(4, 4, vec![0; 16], 0.001), 1.0, 1.0), None);
+        assert!((patch_side(475.0, 0.04, 0.7) - 54.285714).abs() < 1e-5);
+    }
+}

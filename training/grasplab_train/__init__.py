@@ -1,0 +1,1 @@
+"""Training and ONNX export of grasplab's grasp classifiers (SPEC §6)."""

@@ -1,0 +1,163 @@
+"""Train one grasp classifier on a `grasplab dataset` export and export it to ONNX with its card.
+
+    python -m grasplab_train.train --data DS --channels ir,depth --out ../models/grasp-ir-depth --steps 800
+"""
+
+import argparse
+import json
+import math
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from .data import Split, balanced_batch, read_index
+from .model import GraspNet, ServedModel, rotate, save_checkpoint
+
+
+def metrics(prob: np.ndarray, truth: np.ndarray, threshold: float) -> dict:
+    pred = prob >= threshold
+    tp = int(np.sum(pred & (truth == 1)))
+    fp = int(np.sum(pred & (truth == 0)))
+    fn = int(np.sum(~pred & (truth == 1)))
+    tn = int(np.sum(~pred & (truth == 0)))
+    return {
+        "accuracy": (tp + tn) / max(1, len(truth)),
+        "precision": tp / max(1, tp + fp),
+        "recall": tp / max(1, tp + fn),
+    }
+
+
+@torch.no_grad()
+def evaluate(net: GraspNet, split: Split, idx: torch.Tensor, batch: int = 500) -> np.ndarray:
+    net.eval()
+    out = []
+    for i in range(0, len(idx), batch):
+        p, q, _ = split.gather(idx[i : i + batch])
+        out.append(torch.softmax(net(p, q), dim=1)[:, 1].numpy())
+    net.train()
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+def export_onnx(net: GraspNet, path: Path, channels: int):
+    served = ServedModel(net).eval()
+    patches = torch.rand(2, channels, 224, 224) * 255
+    poses = torch.rand(2, 5, 3) * torch.tensor([223.0, 223.0, math.pi])
+    torch.onnx.export(
+        served,
+        (patches, poses),
+        str(path),
+        input_names=["patches", "poses"],
+        output_names=["success"],
+        dynamic_axes={"patches": {0: "P"}, "poses": {0: "P", 1: "N"}, "success": {0: "P", 1: "N"}},
+        opset_version=17,
+        dynamo=False,
+    )
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--data", required=True, type=Path)
+    ap.add_argument("--channels", choices=["ir,depth", "depth"], required=True)
+    ap.add_argument("--out", required=True, type=Path, help="path without extension: writes .onnx, .json, .log.jsonl")
+    ap.add_argument("--steps", type=int, default=800)
+    ap.add_argument("--batch", type=int, default=200)
+    ap.add_argument("--lr", type=float, default=1e-3)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--val-every", type=int, default=100)
+    ap.add_argument("--val-poses", type=int, default=6000)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--widths", default="8,16,16,16,16")
+    ap.add_argument("--hidden", type=int, default=128)
+    args = ap.parse_args(argv)
+
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    gen = torch.Generator().manual_seed(args.seed)
+    index = read_index(args.data)
+    train = Split(args.data, "train", args.channels)
+    val = Split(args.data, "val", args.channels)
+    channels = train.patches.shape[1]
+    net = GraspNet(channels, widths=tuple(int(w) for w in args.widths.split(",")), hidden=args.hidden)
+    opt = torch.optim.Adam(net.parameters(), lr=args.lr, betas=(0.9, 0.999), eps=1e-8)
+    loss_fn = nn.CrossEntropyLoss()
+    val_idx = torch.randperm(len(val), generator=torch.Generator().manual_seed(99))[: args.val_poses]
+    val_truth = val.success[val_idx].numpy()
+
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    log_path = args.out.with_suffix(".log.jsonl")
+    log = log_path.open("w")
+    started = time.time()
+    history = []
+    for step in range(1, args.steps + 1):
+        idx = balanced_batch(train, args.batch, gen)
+        patches, poses, target = train.gather(idx)
+        k = torch.randint(4, (len(idx),), generator=gen)
+        for r in range(1, 4):
+            sel = torch.nonzero(k == r).flatten()
+            if len(sel):
+                patches[sel], poses[sel] = rotate(patches[sel], poses[sel], r)
+        loss = loss_fn(net(patches, poses), target)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        rec = {"step": step, "loss": float(loss.detach()), "seconds": time.time() - started}
+        if step % args.val_every == 0 or step == args.steps:
+            prob = evaluate(net, val, val_idx)
+            rec["val"] = metrics(prob, val_truth, 0.5)
+            print(f"step {step}: loss {float(loss):.4f} val {rec['val']} ({rec['seconds']:.0f} s)", flush=True)
+        log.write(json.dumps(rec) + "\n")
+        log.flush()
+        history.append(rec)
+    elapsed = time.time() - started
+
+    net.eval()
+    onnx_path = args.out.with_suffix(".onnx")
+    export_onnx(net, onnx_path, channels)
+    save_checkpoint(net, args.out.with_suffix(".pt"))
+    prob = evaluate(net, val, val_idx)
+    final = {f"{t}": metrics(prob, val_truth, t) for t in (0.5, 0.7, 0.9)}
+    card = {
+        "name": args.out.name,
+        "file": onnx_path.name,
+        "channels": args.channels.split(","),
+        "inputs": {
+            "patches": "float32 [P, C, 224, 224]: C = channels in order, each normalised per patch to [0, 255]",
+            "poses": "float32 [P, N, 3]: x, y in patch pixels (0..223, pixel centres), theta radians (closing axis)",
+        },
+        "outputs": {"success": "float32 [P, N]: success probability"},
+        "input_size": 224,
+        "normalisation": index["normalisation"],
+        "pose_encoding": "inside the model: x/224 - 0.5, y/224 - 0.5, cos 2theta, sin 2theta, and 49 Gaussian bumps b_k(x, y) on a 7x7 grid (sigma 32 px) with b_k, b_k cos 2theta, b_k sin 2theta",
+        "architecture": {"trunk_widths": net.widths, "hidden": net.hidden, "spec": "SPEC §6"},
+        "gripper": index["gripper"],
+        "patch_sizing": "side = fx * 2 * stroke / z at the pose centre (SPEC §5), fx from the scene",
+        "data": {
+            "dataset": str(args.data),
+            "train_scenes": len(index["train"]["scenes"]),
+            "val_scenes": len(index["val"]["scenes"]),
+            "train_patches": index["train"]["patches"],
+            "val_patches": index["val"]["patches"],
+            "dataset_seed": index["seed"],
+        },
+        "training": {
+            "seed": args.seed,
+            "steps": args.steps,
+            "batch": args.batch,
+            "optimiser": f"Adam lr {args.lr}, betas 0.9/0.999, eps 1e-8",
+            "sampler": "coin flip per sample for the class, random rotation by k*pi/2",
+            "seconds": round(elapsed, 1),
+            "machine": f"{platform.processor() or platform.machine()}, {args.threads} torch thread(s), CPU",
+            "torch": torch.__version__,
+        },
+        "metrics_val_poses": final,
+    }
+    args.out.with_suffix(".json").write_text(json.dumps(card, indent=2) + "\n")
+    print(json.dumps(final))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,85 @@
+"""Smoke test: 2 training steps on a tiny exported dataset -> ONNX -> tract gives PyTorch's numbers.
+
+Needs the `grasplab` binary (env GRASPLAB_BIN, default ../target/debug/grasplab) to export the
+dataset and to run the ONNX through tract.
+"""
+
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from grasplab_train import train
+from grasplab_train.model import GraspNet, ServedModel, load_checkpoint, rotate
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(os.environ.get("GRASPLAB_BIN", ROOT / "target" / "debug" / "grasplab"))
+
+
+def run(*args):
+    subprocess.run([str(BIN), *map(str, args)], check=True, capture_output=True)
+
+
+def test_two_steps_export_and_tract_agree(tmp_path):
+    run("synth", "--out", tmp_path / "scenes", "--scenes", "3", "--seed", "5", "--width", "320", "--height", "240")
+    run("import", tmp_path / "scenes", "--data", tmp_path / "store")
+    run("dataset", "--data", tmp_path / "store", "--out", tmp_path / "ds", "--val-fraction", "0.34")
+    index = json.loads((tmp_path / "ds" / "index.json").read_text())
+    assert index["train"]["patches"] > 0 and index["val"]["patches"] > 0
+
+    out = tmp_path / "model" / "tiny"
+    train.main(["--data", str(tmp_path / "ds"), "--channels", "ir,depth", "--out", str(out), "--steps", "2",
+                "--batch", "16", "--val-every", "1", "--val-poses", "64"])
+    card = json.loads(out.with_suffix(".json").read_text())
+    assert card["channels"] == ["ir", "depth"] and card["training"]["steps"] == 2
+
+    # The same inputs through PyTorch (the served form) and through tract.
+    patches = np.load(tmp_path / "ds" / "train" / "patches.npy")[:3].astype(np.float32)
+    rng = np.random.default_rng(0)
+    poses = np.stack([rng.uniform(0, 223, (3, 40)), rng.uniform(0, 223, (3, 40)), rng.uniform(0, np.pi, (3, 40))], -1).astype(np.float32)
+    np.save(tmp_path / "patches.npy", patches)
+    np.save(tmp_path / "poses.npy", poses)
+    run("score-npy", "--model", out.with_suffix(".onnx"), "--patches", tmp_path / "patches.npy",
+        "--poses", tmp_path / "poses.npy", "--out", tmp_path / "scores.npy")
+    tract = np.load(tmp_path / "scores.npy")
+
+    assert tract.shape == (3, 40)
+    assert np.all((tract >= 0) & (tract <= 1))
+    torch_scores = reference_scores(out.with_suffix(".onnx"), patches, poses)
+    assert np.max(np.abs(torch_scores - tract)) < 1e-4
+
+
+def reference_scores(onnx_path, patches, poses):
+    """PyTorch's scores for the exported model, from the weights saved beside the ONNX."""
+    net = load_checkpoint(onnx_path.with_suffix(".pt"))
+    with torch.no_grad():
+        return ServedModel(net)(torch.from_numpy(patches), torch.from_numpy(poses)).numpy()
+
+
+def test_rotation_moves_pixels_and_poses_together():
+    img = torch.zeros(1, 1, 224, 224)
+    img[0, 0, 30, 100] = 1.0  # pixel (x=100, y=30)
+    pose = torch.tensor([[100.0, 30.0, 0.3]])
+    for k in range(4):
+        r, p = rotate(img, pose, k)
+        y, x = divmod(int(torch.argmax(r)), 224)
+        assert (x, y) == (int(p[0, 0]), int(p[0, 1]))
+    # A direction along x becomes one along -y after one turn (rot90 is counter-clockwise on screen).
+    _, p = rotate(img, torch.tensor([[0.0, 0.0, 0.0]]), 1)
+    assert abs(float(p[0, 2]) - np.pi / 2) < 1e-6
+
+
+def test_served_model_equals_one_pose_at_a_time():
+    torch.manual_seed(0)
+    net = GraspNet(1).eval()
+    patches = torch.rand(2, 1, 224, 224) * 255
+    poses = torch.rand(2, 7, 3) * torch.tensor([223.0, 223.0, np.pi])
+    with torch.no_grad():
+        batched = ServedModel(net)(patches, poses)
+        for i in range(2):
+            for j in range(7):
+                logits = net(patches[i : i + 1], poses[i, j : j + 1])
+                assert abs(float(torch.softmax(logits, 1)[0, 1]) - float(batched[i, j])) < 1e-5
