@@ -486,7 +486,9 @@ pub fn compute(depth: &DepthImage, params: &Params, with_angles: bool) -> Result
     }
 
     let max_span = built.iter().flat_map(|f| f.spans.iter()).map(|sp| (sp.x1 - sp.x0 + 1) as usize).max().unwrap_or(1);
-    let rmq = RowMin::new(free_units.clone(), w, max_span);
+    let rmq = RowMin::new(free_units, w, max_span);
+    // Level 0 of the table is the free-space image itself.
+    let free_units = &rmq.levels[0];
     let n_angles = result.angles.len();
     let eval_row = |y: usize, mask_row: &mut [bool], mut bits_row: Option<&mut [u64]>| {
         for x in 0..w {
