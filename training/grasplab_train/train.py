@@ -15,7 +15,7 @@ import torch
 from torch import nn
 
 from .data import Split, balanced_batch, read_index
-from .model import GraspNet, ServedModel, rotate, save_checkpoint
+from .model import GraspNet, ServedModel, load_checkpoint, rotate, save_checkpoint
 
 
 def metrics(prob: np.ndarray, truth: np.ndarray, threshold: float) -> dict:
@@ -72,6 +72,7 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--widths", default="8,16,16,16,16")
     ap.add_argument("--hidden", type=int, default=128)
+    ap.add_argument("--resume", type=Path, help="continue from NAME.pt (fresh Adam state); steps count on from its log")
     args = ap.parse_args(argv)
 
     torch.set_num_threads(args.threads)
@@ -82,6 +83,13 @@ def main(argv=None):
     val = Split(args.data, "val", args.channels)
     channels = train.patches.shape[1]
     net = GraspNet(channels, widths=tuple(int(w) for w in args.widths.split(",")), hidden=args.hidden)
+    first_step, history_before, seconds_before = 1, [], 0.0
+    if args.resume:
+        net = load_checkpoint(args.resume).train()
+        old_log = args.resume.with_suffix(".log.jsonl")
+        history_before = [json.loads(line) for line in old_log.read_text().splitlines() if line.strip()]
+        first_step = history_before[-1]["step"] + 1
+        seconds_before = history_before[-1]["seconds"]
     opt = torch.optim.Adam(net.parameters(), lr=args.lr, betas=(0.9, 0.999), eps=1e-8)
     loss_fn = nn.CrossEntropyLoss()
     val_idx = torch.randperm(len(val), generator=torch.Generator().manual_seed(99))[: args.val_poses]
@@ -90,9 +98,12 @@ def main(argv=None):
     args.out.parent.mkdir(parents=True, exist_ok=True)
     log_path = args.out.with_suffix(".log.jsonl")
     log = log_path.open("w")
-    started = time.time()
+    for rec in history_before:
+        log.write(json.dumps(rec) + "\n")
+    started = time.time() - seconds_before
     history = []
-    for step in range(1, args.steps + 1):
+    last = first_step + args.steps - 1
+    for step in range(first_step, last + 1):
         idx = balanced_batch(train, args.batch, gen)
         patches, poses, target = train.gather(idx)
         k = torch.randint(4, (len(idx),), generator=gen)
@@ -105,7 +116,7 @@ def main(argv=None):
         loss.backward()
         opt.step()
         rec = {"step": step, "loss": float(loss.detach()), "seconds": time.time() - started}
-        if step % args.val_every == 0 or step == args.steps:
+        if step % args.val_every == 0 or step == last:
             prob = evaluate(net, val, val_idx)
             rec["val"] = metrics(prob, val_truth, 0.5)
             print(f"step {step}: loss {float(loss):.4f} val {rec['val']} ({rec['seconds']:.0f} s)", flush=True)
@@ -145,7 +156,8 @@ def main(argv=None):
         },
         "training": {
             "seed": args.seed,
-            "steps": args.steps,
+            "steps": last,
+            "resumed": "continued at step %d from a checkpoint (Adam state restarted)" % first_step if args.resume else None,
             "batch": args.batch,
             "optimiser": f"Adam lr {args.lr}, betas 0.9/0.999, eps 1e-8",
             "sampler": "coin flip per sample for the class, random rotation by k*pi/2",
