@@ -313,13 +313,11 @@ fn run_synth(a: SynthArgs) -> Result<(), String> {
     }
     let params = grasplab::synth::SynthParams { width: a.width, height: a.height, ..Default::default() };
     let start = Instant::now();
-    for i in 0..a.scenes {
-        let name = format!("scene-{:04}", i + 1);
-        let scene = grasplab::synth::render(grasplab::synth::scene_seed(a.seed, i), &params);
-        grasplab::synth::write_scene(&a.out, &name, &scene).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    grasplab::synth::generate(&a.out, a.scenes, a.seed, &params, |name, scene| {
         let pos = scene.labels.iter().filter(|l| l.class == grasplab::labels::LabelClass::Positive).count();
         println!("{name}: {pos} positive, {} negative labels", scene.labels.len() - pos);
-    }
+    })
+    .map_err(|e| format!("{}: {e}", a.out.display()))?;
     println!("{} scenes in {} ({:.1} s)", a.scenes, a.out.display(), start.elapsed().as_secs_f64());
     Ok(())
 }

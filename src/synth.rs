@@ -1435,12 +1435,20 @@ pub fn write_scene(dir: &Path, name: &str, scene: &SynthScene) -> std::io::Resul
 
 /// Renders and writes `scenes` scenes named `scene-0001`, `scene-0002`, …; scene `i`
 /// (0-based) uses [`scene_seed`]`(seed, i)`. Returns the names in order.
-pub fn generate(dir: &Path, scenes: usize, seed: u64, params: &SynthParams) -> std::io::Result<Vec<String>> {
+/// `on_scene` sees each scene once it is written (e.g. to report progress).
+pub fn generate(
+    dir: &Path,
+    scenes: usize,
+    seed: u64,
+    params: &SynthParams,
+    mut on_scene: impl FnMut(&str, &SynthScene),
+) -> std::io::Result<Vec<String>> {
     let mut names = Vec::with_capacity(scenes);
     for i in 0..scenes {
         let name = format!("scene-{:04}", i + 1);
         let scene = render(scene_seed(seed, i), params);
         write_scene(dir, &name, &scene)?;
+        on_scene(&name, &scene);
         names.push(name);
     }
     Ok(names)
@@ -1562,7 +1570,7 @@ mod tests {
         let s = render(7, &p);
         check_scene(&s, &p, true);
         let dir = tempfile::tempdir().unwrap();
-        let names = generate(dir.path(), 2, 5, &small()).unwrap();
+        let names = generate(dir.path(), 2, 5, &small(), |_, _| {}).unwrap();
         assert_eq!(names, vec!["scene-0001", "scene-0002"]);
         for suffix in ["depth.png", "depth-clean.png", "ir.png", "rgb.png", "labels.json", "json"] {
             assert!(dir.path().join(format!("scene-0001.{suffix}")).is_file(), "{suffix}");
