@@ -562,3 +562,57 @@ mod tests {
         assert!(decode_ir(b"junk", Limits::default()).is_err());
     }
 }
+
+/// A grasp to draw: centre, closing-axis angle, opening in pixels and score in [0, 1].
+#[derive(Debug, Clone, Copy)]
+pub struct DrawnGrasp {
+    /// Centre x.
+    pub x: f64,
+    /// Centre y.
+    pub y: f64,
+    /// Closing-axis angle (radians).
+    pub theta: f64,
+    /// Length of the drawn closing line in pixels.
+    pub length: f64,
+    /// Success probability: brighter green is surer.
+    pub score: f32,
+}
+
+/// Draws grasps on a grey image as the thesis's Fig. 3.19–3.21 do: a line along the closing
+/// axis with a short bar for each plate, green, brighter for higher scores.
+pub fn draw_grasps(width: u32, height: u32, gray: &[u8], grasps: &[DrawnGrasp]) -> image::RgbImage {
+    let mut img = image::RgbImage::from_fn(width, height, |x, y| {
+        let v = gray.get((y * width + x) as usize).copied().unwrap_or(0);
+        image::Rgb([v, v, v])
+    });
+    let mut plot = |x: f64, y: f64, c: image::Rgb<u8>| {
+        let (xi, yi) = (x.round() as i64, y.round() as i64);
+        for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+            let (px, py) = (xi + dx, yi + dy);
+            if px >= 0 && py >= 0 && (px as u32) < width && (py as u32) < height {
+                img.put_pixel(px as u32, py as u32, c);
+            }
+        }
+    };
+    let mut line = |x0: f64, y0: f64, x1: f64, y1: f64, c: image::Rgb<u8>| {
+        let steps = ((x1 - x0).abs().max((y1 - y0).abs()).ceil() as usize).max(1);
+        for i in 0..=steps {
+            let t = i as f64 / steps as f64;
+            plot(x0 + t * (x1 - x0), y0 + t * (y1 - y0), c);
+        }
+    };
+    for g in grasps {
+        let s = g.score.clamp(0.0, 1.0);
+        let c = image::Rgb([0, (120.0 + 135.0 * s) as u8, 0]);
+        let (ux, uy) = (g.theta.cos(), g.theta.sin());
+        let (vx, vy) = (-uy, ux);
+        let h = g.length / 2.0;
+        line(g.x - h * ux, g.y - h * uy, g.x + h * ux, g.y + h * uy, c);
+        let bar = (g.length / 4.0).max(3.0);
+        for side in [-1.0, 1.0] {
+            let (px, py) = (g.x + side * h * ux, g.y + side * h * uy);
+            line(px - bar * vx, py - bar * vy, px + bar * vx, py + bar * vy, image::Rgb([255, 60, 60]));
+        }
+    }
+    img
+}

@@ -16,6 +16,7 @@ pub mod imaging;
 pub mod import;
 pub mod ingest;
 pub mod labels;
+pub mod multigrasp;
 pub mod patch;
 pub mod poses;
 pub mod rng;

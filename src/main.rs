@@ -32,8 +32,68 @@ enum Command {
     Dataset(DatasetArgs),
     /// Evaluate a model through tract on held-out scenes: the thesis's Tables 3.1 and 3.2.
     Eval(EvalArgs),
+    /// Score grasp poses on an image pair (what `POST /classify` does).
+    Classify(ClassifyArgs),
+    /// Find grasps all over an image pair (SPEC §8; what `POST /multigrasp` does).
+    Multigrasp(MultigraspArgs),
     /// Run an ONNX model through tract on numpy inputs (patches [P, C, 224, 224], poses [P, N, 3]).
     ScoreNpy(ScoreNpyArgs),
+}
+
+/// The images, camera and model of an inference command.
+#[derive(Args)]
+struct FrameArgs {
+    /// Depth image: 16-bit PNG of units, or .npy.
+    #[arg(long)]
+    depth: PathBuf,
+    /// IR image (8- or 16-bit PNG); required by IR models.
+    #[arg(long)]
+    ir: Option<PathBuf>,
+    /// Metres per depth unit.
+    #[arg(long, default_value_t = 0.001)]
+    depth_scale: f64,
+    /// Focal length in pixels.
+    #[arg(long, default_value_t = 475.0)]
+    fx: f64,
+    /// Model name (MODELS/NAME.onnx with its card).
+    #[arg(long, default_value = "grasp-ir-depth")]
+    model: String,
+    /// Models folder.
+    #[arg(long, default_value = "./models")]
+    models: PathBuf,
+}
+
+#[derive(Args)]
+struct ClassifyArgs {
+    #[command(flatten)]
+    frame: FrameArgs,
+    /// JSON file of poses `[{"x", "y", "theta"}]` (pixels, radians).
+    #[arg(long)]
+    poses: PathBuf,
+}
+
+#[derive(Args)]
+struct MultigraspArgs {
+    #[command(flatten)]
+    frame: FrameArgs,
+    /// Success probability a pose needs to count.
+    #[arg(long, default_value_t = 0.5)]
+    threshold: f32,
+    /// Distance between patch centres in pixels.
+    #[arg(long, default_value_t = 40)]
+    stride: u32,
+    /// Offset of the first patch centre in pixels.
+    #[arg(long, default_value_t = 20)]
+    padding: u32,
+    /// Skip the re-evaluation of 36 angles at each average position.
+    #[arg(long)]
+    no_reevaluate: bool,
+    /// Print the grasps as JSON (as the server answers) instead of a table.
+    #[arg(long)]
+    json: bool,
+    /// Write the IR (or depth) image with the grasps drawn.
+    #[arg(long)]
+    overlay: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -135,6 +195,15 @@ struct ServeArgs {
     /// Largest accepted image width or height.
     #[arg(long, default_value_t = 4096)]
     max_size: u32,
+    /// Inference jobs run at once (each spreads its patches over every core).
+    #[arg(long, env = "GRASPLAB_WORKERS", default_value_t = 2)]
+    workers: usize,
+    /// Inference jobs that may wait for a worker; past that, 503 + Retry-After.
+    #[arg(long, env = "GRASPLAB_QUEUE", default_value_t = 16)]
+    queue: usize,
+    /// Most poses in one classify request.
+    #[arg(long, default_value_t = 10_000)]
+    max_poses: usize,
 }
 
 #[derive(Args)]
@@ -275,6 +344,9 @@ fn run_serve(a: ServeArgs) -> Result<(), String> {
         demo: !a.no_demo,
         max_body: a.max_body_mib * 1024 * 1024,
         limits: Limits { max_width: a.max_size, max_height: a.max_size },
+        workers: a.workers,
+        queue: a.queue,
+        max_poses: a.max_poses,
     };
     tracing::info!(?config, "starting");
     let rt = tokio::runtime::Runtime::new().map_err(|e| e.to_string())?;
@@ -385,6 +457,103 @@ fn run_eval(a: EvalArgs) -> Result<(), String> {
     Ok(())
 }
 
+/// Decoded images and the model of an inference command.
+struct Loaded {
+    model: grasplab::classifier::Model,
+    depth: imaging::DepthImage,
+    ir: Option<imaging::IrImage>,
+    fx: f64,
+}
+
+fn load_frame(a: &FrameArgs) -> Result<Loaded, String> {
+    let model =
+        grasplab::classifier::Model::load(&a.models.join(format!("{}.onnx", a.model))).map_err(|e| e.to_string())?;
+    let limits = Limits::default();
+    let depth = imaging::decode_depth(&read(&a.depth)?, a.depth_scale, limits)
+        .map_err(|e| format!("{}: {e}", a.depth.display()))?;
+    let ir = match &a.ir {
+        Some(p) => {
+            let ir = imaging::decode_ir(&read(p)?, limits).map_err(|e| format!("{}: {e}", p.display()))?;
+            imaging::check_same_size("ir", ir.width, ir.height, &depth).map_err(|e| e.to_string())?;
+            Some(ir)
+        }
+        None if model.needs_ir() => return Err(format!("model {} reads IR: give --ir", model.name)),
+        None => None,
+    };
+    Ok(Loaded { model, depth, ir, fx: a.fx })
+}
+
+impl Loaded {
+    fn frame(&self) -> grasplab::classifier::Frame<'_> {
+        grasplab::classifier::Frame {
+            depth: &self.depth,
+            ir: self.ir.as_ref(),
+            fx: self.fx,
+            gripper: Gripper::default(),
+        }
+    }
+}
+
+fn run_classify(a: ClassifyArgs) -> Result<(), String> {
+    let l = load_frame(&a.frame)?;
+    let text = String::from_utf8(read(&a.poses)?).map_err(|_| format!("{} is not UTF-8", a.poses.display()))?;
+    let poses = grasplab::poses::parse_request_poses(&text, l.depth.width, l.depth.height, usize::MAX)
+        .map_err(|e| format!("{}: {e}", a.poses.display()))?;
+    let scores = grasplab::classifier::classify(&l.model, &l.frame(), &poses).map_err(|e| e.to_string())?;
+    let out: Vec<serde_json::Value> = poses
+        .iter()
+        .zip(&scores)
+        .map(|(p, s)| serde_json::json!({"x": p.x, "y": p.y, "theta": p.theta, "score": s}))
+        .collect();
+    println!("{}", serde_json::json!({"model": l.model.name, "scores": out}));
+    Ok(())
+}
+
+fn run_multigrasp(a: MultigraspArgs) -> Result<(), String> {
+    let l = load_frame(&a.frame)?;
+    let params = grasplab::multigrasp::Params {
+        threshold: a.threshold,
+        stride: a.stride,
+        padding: a.padding,
+        reevaluate: !a.no_reevaluate,
+    };
+    let started = Instant::now();
+    let frame = l.frame();
+    let out = grasplab::multigrasp::run(&l.model, &frame, &params).map_err(|e| e.to_string())?;
+    let ms = started.elapsed().as_secs_f64() * 1e3;
+    if a.json {
+        let body = serde_json::json!({
+            "model": l.model.name, "grasps": out.grasps, "patches": out.patches,
+            "poses_evaluated": out.poses_evaluated, "timings_ms": {"inference": ms},
+        });
+        println!("{body}");
+    } else {
+        println!(
+            "{} grasps from {} patches ({} poses) in {ms:.0} ms",
+            out.grasps.len(),
+            out.patches,
+            out.poses_evaluated
+        );
+        println!("{:>8} {:>8} {:>7} {:>6} {:>8} {:>8}", "x", "y", "θ (°)", "score", "depth m", "width px");
+        for g in &out.grasps {
+            println!(
+                "{:>8.1} {:>8.1} {:>7.1} {:>6.3} {:>8.3} {:>8.1}",
+                g.x,
+                g.y,
+                g.theta.to_degrees(),
+                g.score,
+                g.depth_m,
+                g.width_px
+            );
+        }
+    }
+    if let Some(p) = &a.overlay {
+        let img = grasplab::multigrasp::draw(&frame, &out.grasps);
+        write(p, &imaging::png_rgb8(img).map_err(|e| e.to_string())?)?;
+    }
+    Ok(())
+}
+
 fn run_score_npy(a: ScoreNpyArgs) -> Result<(), String> {
     let model = grasplab::classifier::Model::load(&a.model).map_err(|e| e.to_string())?;
     let (ps, patches) = imaging::read_npy_f32(&read(&a.patches)?).map_err(|e| e.to_string())?;
@@ -415,6 +584,8 @@ fn main() -> ExitCode {
         Command::Synth(a) => run_synth(a),
         Command::Dataset(a) => run_dataset(a),
         Command::Eval(a) => run_eval(a),
+        Command::Classify(a) => run_classify(a),
+        Command::Multigrasp(a) => run_multigrasp(a),
         Command::ScoreNpy(a) => run_score_npy(a),
     };
     match result {

@@ -180,20 +180,22 @@ fn normalise(values: &[Option<f32>], near_high: bool) -> Vec<f32> {
         .collect()
 }
 
-/// Crops one channel and resizes it bilinearly to `INPUT_SIZE`², values in [0, 255].
-fn resample(full: &[Option<f32>], w: u32, h: u32, crop: &Crop, near_high: bool) -> Vec<f32> {
+/// Crops one channel and resizes it bilinearly to `INPUT_SIZE`², values in [0, 255] rounded to
+/// whole numbers (what the dataset stores as `u8`, so serving sees exactly what training saw).
+/// `at(x, y)` reads a pixel; only the crop's window is read.
+fn resample(at: impl Fn(usize, usize) -> Option<f32>, w: u32, h: u32, crop: &Crop, near_high: bool) -> Vec<f32> {
     let (x0, y0, x1, y1) = window(crop, w, h);
     let (ww, wh) = (x1 - x0 + 1, y1 - y0 + 1);
     let mut win = Vec::with_capacity(ww * wh);
     for y in y0..=y1 {
-        win.extend_from_slice(&full[y * w as usize + x0..=y * w as usize + x1]);
+        win.extend((x0..=x1).map(|x| at(x, y)));
     }
     let norm = normalise(&win, near_high);
     let mut out = Vec::with_capacity(INPUT_SIZE * INPUT_SIZE);
     for v in 0..INPUT_SIZE {
         for u in 0..INPUT_SIZE {
             let (x, y) = crop.to_image(u as f64, v as f64);
-            out.push(bilinear(&norm, ww, wh, x - x0 as f64, y - y0 as f64));
+            out.push(bilinear(&norm, ww, wh, x - x0 as f64, y - y0 as f64).round().clamp(0.0, 255.0));
         }
     }
     out
@@ -204,11 +206,15 @@ fn resample(full: &[Option<f32>], w: u32, h: u32, crop: &Crop, near_high: bool) 
 pub fn extract(depth: &DepthImage, ir: Option<&IrImage>, crop: &Crop) -> Vec<Vec<f32>> {
     let mut channels = Vec::with_capacity(2);
     if let Some(ir) = ir {
-        let vals: Vec<Option<f32>> = ir.data.iter().map(|&v| Some(v as f32)).collect();
-        channels.push(resample(&vals, ir.width, ir.height, crop, false));
+        let w = ir.width as usize;
+        channels.push(resample(|x, y| Some(ir.data[y * w + x] as f32), ir.width, ir.height, crop, false));
     }
-    let vals: Vec<Option<f32>> = depth.units.iter().map(|&u| (u != 0).then_some(u as f32)).collect();
-    channels.push(resample(&vals, depth.width, depth.height, crop, true));
+    let w = depth.width as usize;
+    let at = |x: usize, y: usize| {
+        let u = depth.units[y * w + x];
+        (u != 0).then_some(u as f32)
+    };
+    channels.push(resample(at, depth.width, depth.height, crop, true));
     channels
 }
 

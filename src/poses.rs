@@ -1,5 +1,6 @@
 //! Grasp poses for training patches (SPEC §5, thesis 3.4.3): a 3-pixel grid over the points
-//! inside a label, angles on a π/18 grid, classed by the ±π/12 rule.
+//! inside a label, angles on a π/18 grid, classed by the ±π/12 rule; and the poses a client
+//! sends to be scored.
 
 use std::f64::consts::PI;
 
@@ -73,5 +74,78 @@ mod tests {
         for (p, _) in label_poses(&r, true) {
             assert!(p.x >= 0.0 && p.y >= 0.0 && p.x <= 223.0 && p.y <= 223.0);
         }
+    }
+}
+
+/// Why a list of request poses was refused: the JSON path of the offending value and what is wrong.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: {detail}")]
+pub struct PoseError {
+    /// Where, e.g. `poses[3].theta`.
+    pub field: String,
+    /// What is wrong.
+    pub detail: String,
+}
+
+/// Parses request poses, a JSON array of `{"x", "y", "theta"}` in image pixels and radians, with
+/// at most `max` entries, each finite and centred inside a `width`×`height` image.
+pub fn parse_request_poses(text: &str, width: u32, height: u32, max: usize) -> Result<Vec<GraspPose>, PoseError> {
+    let err = |field: String, detail: String| PoseError { field, detail };
+    let value: serde_json::Value =
+        serde_json::from_str(text).map_err(|e| err("poses".into(), format!("not valid JSON: {e}")))?;
+    let items = value
+        .as_array()
+        .ok_or_else(|| err("poses".into(), "must be a JSON array of {\"x\", \"y\", \"theta\"}".into()))?;
+    if items.is_empty() {
+        return Err(err("poses".into(), "must hold at least one pose".into()));
+    }
+    if items.len() > max {
+        return Err(err("poses".into(), format!("{} poses, more than the limit of {max}", items.len())));
+    }
+    let mut poses = Vec::with_capacity(items.len());
+    for (i, item) in items.iter().enumerate() {
+        let obj = item.as_object().ok_or_else(|| err(format!("poses[{i}]"), "must be an object".into()))?;
+        let get = |key: &str, hi: Option<f64>| -> Result<f64, PoseError> {
+            let v = obj
+                .get(key)
+                .and_then(serde_json::Value::as_f64)
+                .ok_or_else(|| err(format!("poses[{i}].{key}"), "must be a number".into()))?;
+            if !v.is_finite() {
+                return Err(err(format!("poses[{i}].{key}"), format!("must be finite, got {v}")));
+            }
+            if let Some(hi) = hi
+                && !(0.0..=hi).contains(&v)
+            {
+                return Err(err(format!("poses[{i}].{key}"), format!("{v} is outside the image (0 to {hi})")));
+            }
+            Ok(v)
+        };
+        let x = get("x", Some(width.saturating_sub(1) as f64))?;
+        let y = get("y", Some(height.saturating_sub(1) as f64))?;
+        let theta = get("theta", None)?;
+        poses.push(GraspPose { x, y, theta });
+    }
+    Ok(poses)
+}
+
+#[cfg(test)]
+mod request_tests {
+    use super::*;
+
+    #[test]
+    fn request_poses_name_the_bad_value() {
+        let ok = parse_request_poses(r#"[{"x": 1, "y": 2.5, "theta": 4.0}]"#, 10, 10, 5).unwrap();
+        assert_eq!(ok, vec![GraspPose { x: 1.0, y: 2.5, theta: 4.0 }]);
+        let field = |t: &str| parse_request_poses(t, 10, 10, 2).unwrap_err().field;
+        assert_eq!(field(r#"{"x": 1}"#), "poses");
+        assert_eq!(field("[]"), "poses");
+        assert_eq!(field(r#"[{"x":1,"y":1,"theta":0},{"x":1,"y":1,"theta":0},{"x":1,"y":1,"theta":0}]"#), "poses");
+        assert_eq!(field(r#"[{"x":1,"y":1,"theta":0}, 3]"#), "poses[1]");
+        assert_eq!(field(r#"[{"x":1,"y":"a","theta":0}]"#), "poses[0].y");
+        assert_eq!(field(r#"[{"x":10,"y":1,"theta":0}]"#), "poses[0].x");
+        assert_eq!(field(r#"[{"x":1,"y":1}]"#), "poses[0].theta");
+        // JSON has no infinity: an overflowing number is refused by the parser, for the whole list.
+        assert_eq!(field(r#"[{"x":1,"y":1,"theta":1e999}]"#), "poses");
+        assert_eq!(field("[{"), "poses");
     }
 }

@@ -22,12 +22,22 @@ pub struct AppError {
     pub detail: String,
     /// Extra problem members.
     pub extra: Map<String, Value>,
+    /// Seconds for a `Retry-After` header (503 when overloaded).
+    pub retry_after: Option<u64>,
 }
 
 impl AppError {
     /// A problem with no extra members.
     pub fn new(status: StatusCode, title: &'static str, detail: impl Into<String>) -> Self {
-        Self { status, title, detail: detail.into(), extra: Map::new() }
+        Self { status, title, detail: detail.into(), extra: Map::new(), retry_after: None }
+    }
+
+    /// 503 with `Retry-After`: the work queue is full; the request was not started.
+    pub fn overloaded(detail: impl Into<String>, retry_after_s: u64) -> Self {
+        let mut e =
+            Self::new(StatusCode::SERVICE_UNAVAILABLE, "Overloaded", detail).with("retry_after_s", retry_after_s);
+        e.retry_after = Some(retry_after_s);
+        e
     }
 
     /// Adds a member to the problem document.
@@ -72,6 +82,9 @@ impl IntoResponse for AppError {
         }
         let mut res = (self.status, Json(body)).into_response();
         res.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("application/problem+json"));
+        if let Some(s) = self.retry_after {
+            res.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from(s));
+        }
         res
     }
 }
@@ -108,6 +121,22 @@ impl From<IngestError> for AppError {
             IngestError::Field { field, .. } => Self::invalid(field, e.to_string()),
             IngestError::Store(s) => s.into(),
         }
+    }
+}
+
+impl From<crate::classifier::ClassifierError> for AppError {
+    fn from(e: crate::classifier::ClassifierError) -> Self {
+        use crate::classifier::ClassifierError as C;
+        match &e {
+            C::Input { field, .. } => Self::invalid(field, e.to_string()),
+            C::Card { .. } | C::Load { .. } | C::Run { .. } => Self::internal(e),
+        }
+    }
+}
+
+impl From<crate::imaging::ImagingError> for AppError {
+    fn from(e: crate::imaging::ImagingError) -> Self {
+        IngestError::Image(e).into()
     }
 }
 

@@ -3,14 +3,16 @@
 //! Handlers stay thin: they parse, call the library on the blocking pool, and map errors.
 
 mod error;
+mod inference;
 mod labels;
 mod pages;
+mod queue;
 mod scenes;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, RwLock};
 
 use axum::Router;
 use axum::extract::{DefaultBodyLimit, State};
@@ -22,7 +24,10 @@ use tokio::net::TcpListener;
 use tokio::sync::Semaphore;
 
 pub use error::AppError;
+pub use inference::DEFAULT_MODEL;
+pub use queue::WorkQueue;
 
+use crate::classifier::Registry;
 use crate::imaging::Limits;
 use crate::store::Store;
 
@@ -41,6 +46,12 @@ pub struct Config {
     pub max_body: usize,
     /// Image size limits.
     pub limits: Limits,
+    /// Inference jobs run at once (each spreads over every core; default 2).
+    pub workers: usize,
+    /// Inference jobs that may wait for a worker before new ones get 503 (default 16).
+    pub queue: usize,
+    /// Most poses in one classify request (default 10 000).
+    pub max_poses: usize,
 }
 
 impl Default for Config {
@@ -52,6 +63,9 @@ impl Default for Config {
             demo: true,
             max_body: 32 * 1024 * 1024,
             limits: Limits::default(),
+            workers: 2,
+            queue: 16,
+            max_poses: 10_000,
         }
     }
 }
@@ -67,19 +81,26 @@ struct Inner {
     config: Config,
     /// One ground-truth job at a time: each already uses every core through rayon.
     gt_permits: Arc<Semaphore>,
-    ready: AtomicBool,
+    /// The models; swapped whole on reload, so a request keeps the set it started with.
+    models: RwLock<Arc<Registry>>,
+    /// Set once the models folder has been loaded (successfully or not, model by model).
+    models_loaded: AtomicBool,
+    queue: WorkQueue,
 }
 
 impl AppState {
     /// Opens the store in the data folder (applying migrations) and builds the state.
     pub fn open(config: Config) -> Result<Self, crate::store::StoreError> {
         let store = Arc::new(Store::open_dir(&config.data)?);
+        let queue = WorkQueue::new(config.workers, config.queue);
         let state = AppState {
             inner: Arc::new(Inner {
                 store,
                 config,
                 gt_permits: Arc::new(Semaphore::new(1)),
-                ready: AtomicBool::new(true),
+                models: RwLock::new(Arc::new(Registry::default())),
+                models_loaded: AtomicBool::new(false),
+                queue,
             }),
         };
         Ok(state)
@@ -103,6 +124,45 @@ impl AppState {
     {
         let store = self.inner.store.clone();
         tokio::task::spawn_blocking(move || f(&store)).await?
+    }
+
+    /// The loaded models, or 503 while they are still loading.
+    pub fn models(&self) -> Result<Arc<Registry>, AppError> {
+        if !self.inner.models_loaded.load(Ordering::Acquire) {
+            return Err(AppError::overloaded("the models are still loading", 2));
+        }
+        self.inner.models.read().map(|r| r.clone()).map_err(|_| AppError::internal("model registry lock poisoned"))
+    }
+
+    /// Loads every model of the models folder (off the runtime) and swaps the set in.
+    pub async fn load_models(&self) -> Result<Arc<Registry>, AppError> {
+        let dir = self.inner.config.models.clone();
+        let started = std::time::Instant::now();
+        let registry = Arc::new(tokio::task::spawn_blocking(move || Registry::load_dir(&dir)).await?);
+        for (name, m) in &registry.models {
+            match m {
+                Ok(_) => tracing::info!(model = %name, "model loaded"),
+                Err(e) => tracing::warn!(model = %name, error = %e, "model failed to load"),
+            }
+        }
+        tracing::info!(ms = started.elapsed().as_millis() as u64, models = registry.models.len(), "models ready");
+        *self.inner.models.write().map_err(|_| AppError::internal("model registry lock poisoned"))? = registry.clone();
+        self.inner.models_loaded.store(true, Ordering::Release);
+        Ok(registry)
+    }
+
+    /// Runs an inference job through the bounded work queue (503 + `Retry-After` when full).
+    pub async fn inference<T, F>(&self, job: F) -> Result<T, AppError>
+    where
+        T: Send + 'static,
+        F: FnOnce() -> T + Send + 'static,
+    {
+        self.inner.queue.run(job).await
+    }
+
+    /// Inference jobs admitted and not finished.
+    pub fn queue_depth(&self) -> usize {
+        self.inner.queue.depth()
     }
 
     /// Queues the ground truth of a scene off the async runtime, one job at a time.
@@ -168,24 +228,38 @@ pub fn router(state: AppState) -> Router {
         .route("/api/scenes/{id}/labels", get(labels::get).put(labels::put))
         .route("/api/scenes/{id}/labels/import", post(labels::import))
         .route("/api/scenes/{id}/{file}", get(scenes::image))
+        .route("/api/scenes/{id}/classify", post(inference::scene_classify))
+        .route("/api/scenes/{id}/multigrasp", post(inference::scene_multigrasp))
+        .route("/api/models", get(inference::list_models))
+        .route("/api/models/reload", post(inference::reload_models))
+        .route("/classify", post(inference::classify))
+        .route("/multigrasp", post(inference::multigrasp))
         .fallback(|| async { AppError::not_found("no such route") })
         .layer(DefaultBodyLimit::max(max_body))
         .layer(tower_http::trace::TraceLayer::new_for_http())
         .with_state(state)
 }
 
+/// Ready once the schema is current and the models folder has been loaded; lists each model's
+/// state, so a model that failed to load shows here while the others serve.
 async fn readyz(State(state): State<AppState>) -> impl IntoResponse {
-    let version = state.blocking(|s| Ok(s.schema_version()?)).await;
-    let ready = state.inner.ready.load(Ordering::Relaxed);
-    match version {
-        Ok(v) if ready && v == crate::store::MIGRATIONS.len() as i64 => {
-            (StatusCode::OK, axum::Json(json!({"ready": true, "schema_version": v}))).into_response()
-        }
-        Ok(v) => {
-            (StatusCode::SERVICE_UNAVAILABLE, axum::Json(json!({"ready": false, "schema_version": v}))).into_response()
-        }
-        Err(e) => e.into_response(),
-    }
+    let version = match state.blocking(|s| Ok(s.schema_version()?)).await {
+        Ok(v) => v,
+        Err(e) => return e.into_response(),
+    };
+    let loaded = state.inner.models_loaded.load(Ordering::Acquire);
+    let models: serde_json::Map<String, serde_json::Value> = match state.inner.models.read() {
+        Ok(r) if loaded => r
+            .models
+            .iter()
+            .map(|(n, m)| (n.clone(), m.as_ref().map(|_| json!("loaded")).unwrap_or_else(|e| json!({"error": e}))))
+            .collect(),
+        _ => serde_json::Map::new(),
+    };
+    let ready = loaded && version == crate::store::MIGRATIONS.len() as i64;
+    let status = if ready { StatusCode::OK } else { StatusCode::SERVICE_UNAVAILABLE };
+    let body = json!({"ready": ready, "schema_version": version, "models_loaded": loaded, "models": models});
+    (status, axum::Json(body)).into_response()
 }
 
 /// Serves the router on `listener` until `shutdown` resolves, then drains in-flight requests.
@@ -194,6 +268,12 @@ pub async fn serve(
     state: AppState,
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
+    let loader = state.clone();
+    tokio::spawn(async move {
+        if let Err(e) = loader.load_models().await {
+            tracing::warn!(detail = %e.detail, "could not load the models");
+        }
+    });
     if let Err(e) = state.resume_pending().await {
         tracing::warn!(detail = %e.detail, "could not resume pending ground truth");
     }

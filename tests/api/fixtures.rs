@@ -17,6 +17,7 @@ pub struct Server {
 pub struct Reply {
     pub status: StatusCode,
     pub content_type: String,
+    pub headers: axum::http::HeaderMap,
     pub body: Vec<u8>,
 }
 
@@ -69,8 +70,9 @@ impl Server {
         let status = res.status();
         let content_type =
             res.headers().get(header::CONTENT_TYPE).and_then(|v| v.to_str().ok()).unwrap_or("").to_string();
+        let headers = res.headers().clone();
         let body = axum::body::to_bytes(res.into_body(), usize::MAX).await.unwrap().to_vec();
-        Reply { status, content_type, body }
+        Reply { status, content_type, headers, body }
     }
 
     pub async fn get(&self, uri: &str) -> Reply {

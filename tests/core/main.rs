@@ -1,6 +1,7 @@
 //! Tests of the library's core (no server): the ground-truth processor against a plain
 //! reference, its invariants, the real RealSense image, and the CLI.
 
+mod classifier;
 mod cli;
 mod ground_truth;
 mod scenes;

@@ -21,6 +21,12 @@ class Split:
         self.patch_class = np.load(d / "patch_class.npy")
         self.positive = torch.nonzero(self.success == 1).flatten()
         self.negative = torch.nonzero(self.success == 0).flatten()
+        # Per patch, where its positive / negative poses sit in `positive` / `negative` (both sorted by pose,
+        # and poses are stored patch by patch), for drawing more poses of the same patch.
+        n = len(self.patches)
+        grid = torch.arange(n + 1)
+        self.pos_start = torch.searchsorted(self.pose_patch[self.positive].contiguous(), grid)
+        self.neg_start = torch.searchsorted(self.pose_patch[self.negative].contiguous(), grid)
 
     def __len__(self):
         return len(self.success)
@@ -28,6 +34,26 @@ class Split:
     def gather(self, idx: torch.Tensor):
         """Patches (float, [0, 255]), poses and targets of pose indices."""
         return self.patches[self.pose_patch[idx]].float(), self.poses[idx], self.success[idx]
+
+
+    def more_poses(self, patch: torch.Tensor, k: int, gen: torch.Generator) -> torch.Tensor:
+        """`k` further pose indices for each patch index in `patch` ([B] -> [B, k]), each class by a coin flip.
+
+        A patch without poses of the drawn class (a negative label's patch has no positive pose) gives one of
+        the other class instead.
+        """
+        b = len(patch)
+        coin = torch.rand(b, k, generator=gen) < 0.5
+        u = torch.rand(b, k, generator=gen)
+        p0, p1 = self.pos_start[patch].unsqueeze(1), self.pos_start[patch + 1].unsqueeze(1)
+        n0, n1 = self.neg_start[patch].unsqueeze(1), self.neg_start[patch + 1].unsqueeze(1)
+        has_pos, has_neg = p1 > p0, n1 > n0
+        want_pos = (coin & has_pos) | ~has_neg
+        pos_i = (p0 + (u * (p1 - p0)).long()).clamp(max=max(0, len(self.positive) - 1))
+        neg_i = (n0 + (u * (n1 - n0)).long()).clamp(max=max(0, len(self.negative) - 1))
+        pos = self.positive[pos_i] if len(self.positive) else torch.zeros_like(pos_i)
+        neg = self.negative[neg_i] if len(self.negative) else torch.zeros_like(neg_i)
+        return torch.where(want_pos, pos, neg)
 
 
 def read_index(root: Path) -> dict:

@@ -46,7 +46,7 @@ def conv_block(cin: int, cout: int, k: int, stride: int = 1) -> nn.Sequential:
 class GraspNet(nn.Module):
     """The classifier as trained: one pose per patch."""
 
-    def __init__(self, channels: int, widths=(8, 16, 16, 16, 16), hidden: int = 128):
+    def __init__(self, channels: int, widths=(8, 16, 16, 16, 16), hidden: int = 64):
         super().__init__()
         c1, c2, c3, c4, c5 = widths
         self.channels = channels
@@ -80,6 +80,21 @@ class GraspNet(nn.Module):
         h = torch.relu(self.bn1(self.fc1(torch.cat([f, encode_pose(poses)], dim=1))))
         h = self.drop(torch.relu(self.bn2(self.fc2(h))))
         return self.fc3(h)
+
+    def forward_many(self, patches: torch.Tensor, poses: torch.Tensor) -> torch.Tensor:
+        """Logits [B, K, 2] for patches [B, C, 224, 224] and K poses each [B, K, 3]: the trunk once per patch.
+
+        The same function as `forward` on every (patch, pose) pair; batch-norm sees all B*K pairs.
+        """
+        f = self.trunk_features(patches)
+        w = self.fc1.weight
+        per_patch = f @ w[:, : self.features].T + self.fc1.bias  # [B, H]
+        per_pose = encode_pose(poses) @ w[:, self.features :].T  # [B, K, H]
+        b, k = poses.shape[0], poses.shape[1]
+        z = (per_patch.unsqueeze(1) + per_pose).reshape(b * k, -1)
+        h = torch.relu(self.bn1(z))
+        h = self.drop(torch.relu(self.bn2(self.fc2(h))))
+        return self.fc3(h).reshape(b, k, 2)
 
 
 def _bn_affine(bn: nn.BatchNorm1d):

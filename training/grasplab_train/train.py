@@ -71,7 +71,10 @@ def main(argv=None):
     ap.add_argument("--val-poses", type=int, default=6000)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--widths", default="8,16,16,16,16")
-    ap.add_argument("--hidden", type=int, default=128)
+    ap.add_argument("--hidden", type=int, default=64)
+    ap.add_argument("--extra-poses", type=int, default=15,
+                    help="further poses of each sampled patch in the loss (coin-flip balanced); 0 = the thesis's one pose")
+    ap.add_argument("--lr-min", type=float, default=5e-5, help="cosine decay of the learning rate down to this")
     ap.add_argument("--resume", type=Path, help="continue from NAME.pt (fresh Adam state); steps count on from its log")
     args = ap.parse_args(argv)
 
@@ -103,19 +106,30 @@ def main(argv=None):
     started = time.time() - seconds_before
     history = []
     last = first_step + args.steps - 1
+    total_steps = last
     for step in range(first_step, last + 1):
+        lr = args.lr_min + 0.5 * (args.lr - args.lr_min) * (1 + math.cos(math.pi * (step - 1) / max(1, total_steps)))
+        for group in opt.param_groups:
+            group["lr"] = lr
         idx = balanced_batch(train, args.batch, gen)
-        patches, poses, target = train.gather(idx)
+        extra = train.more_poses(train.pose_patch[idx], args.extra_poses, gen)
+        all_idx = torch.cat([idx.unsqueeze(1), extra], dim=1)  # [B, 1 + K]
+        patches = train.patches[train.pose_patch[idx]].float()
+        poses = train.poses[all_idx]  # [B, 1 + K, 3]
+        target = train.success[all_idx]
+        kk = poses.shape[1]
         k = torch.randint(4, (len(idx),), generator=gen)
         for r in range(1, 4):
             sel = torch.nonzero(k == r).flatten()
             if len(sel):
-                patches[sel], poses[sel] = rotate(patches[sel], poses[sel], r)
-        loss = loss_fn(net(patches, poses), target)
+                rp, rq = rotate(patches[sel], poses[sel].reshape(-1, 3), r)
+                patches[sel] = rp
+                poses[sel] = rq.reshape(len(sel), kk, 3)
+        loss = loss_fn(net.forward_many(patches, poses).reshape(-1, 2), target.reshape(-1))
         opt.zero_grad()
         loss.backward()
         opt.step()
-        rec = {"step": step, "loss": float(loss.detach()), "seconds": time.time() - started}
+        rec = {"step": step, "loss": float(loss.detach()), "lr": lr, "seconds": time.time() - started}
         if step % args.val_every == 0 or step == last:
             prob = evaluate(net, val, val_idx)
             rec["val"] = metrics(prob, val_truth, 0.5)
@@ -159,8 +173,9 @@ def main(argv=None):
             "steps": last,
             "resumed": "continued at step %d from a checkpoint (Adam state restarted)" % first_step if args.resume else None,
             "batch": args.batch,
-            "optimiser": f"Adam lr {args.lr}, betas 0.9/0.999, eps 1e-8",
-            "sampler": "coin flip per sample for the class, random rotation by k*pi/2",
+            "optimiser": f"Adam lr {args.lr} with cosine decay to {args.lr_min}, betas 0.9/0.999, eps 1e-8",
+            "sampler": "coin flip per sample for the class, random rotation by k*pi/2; "
+            f"{args.extra_poses} further coin-flip poses of each sampled patch share its trunk run",
             "seconds": round(elapsed, 1),
             "machine": f"{platform.processor() or platform.machine()}, {args.threads} torch thread(s), CPU",
             "torch": torch.__version__,

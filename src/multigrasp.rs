@@ -1,0 +1,196 @@
+//! Multigrasp: grasps all over an image from a grid of patches (SPEC §8, thesis 3.9).
+//!
+//! ROI centres every `stride` pixels from `padding`, each patch sized from the depth at its centre
+//! (SPEC §5); on each patch a 5×5 grid of positions × 36 angles is scored with one trunk run; the
+//! poses at or above the threshold are averaged (mean position, circular mean angle mod π) and 36
+//! angles are re-evaluated there, reusing the same trunk run. A patch whose re-evaluated best pose
+//! falls below the threshold reports nothing.
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::classifier::{ClassifierError, Frame, Model};
+use crate::geometry::{GraspPose, circular_mean, normalize_angle};
+use crate::imaging::{DrawnGrasp, draw_grasps};
+use crate::patch::{Crop, center_depth};
+
+/// Positions of the per-patch grid, in patch pixels: every 50 px of the 224 patch (SPEC §8).
+pub const GRID_POSITIONS: [f32; 5] = [12.0, 62.0, 112.0, 162.0, 212.0];
+/// Angles per position and for the re-evaluation: every 5°.
+pub const ANGLES: usize = 36;
+
+/// Multigrasp's parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Params {
+    /// Poses at or above this success probability count as positive (default 0.5).
+    pub threshold: f32,
+    /// Distance between ROI centres in pixels (default 40).
+    pub stride: u32,
+    /// Offset of the first ROI centre and half the excluded border (default 20).
+    pub padding: u32,
+    /// Re-evaluate 36 angles at the average position (default true).
+    pub reevaluate: bool,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Self { threshold: 0.5, stride: 40, padding: 20, reevaluate: true }
+    }
+}
+
+/// One grasp found by multigrasp, in image coordinates.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Grasp {
+    /// Centre x in pixels.
+    pub x: f64,
+    /// Centre y in pixels.
+    pub y: f64,
+    /// Closing-axis angle in radians, in [0, π).
+    pub theta: f64,
+    /// Success probability of the reported pose.
+    pub score: f32,
+    /// Depth at the grasp centre in metres (what a robot descends to).
+    pub depth_m: f64,
+    /// Plate centre distance in pixels at that depth.
+    pub width_px: f64,
+    /// Plate centre distance in metres.
+    pub width_m: f64,
+}
+
+/// What multigrasp found.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Outcome {
+    /// Grasps, best first.
+    pub grasps: Vec<Grasp>,
+    /// Patches evaluated.
+    pub patches: usize,
+    /// Poses scored, re-evaluations included.
+    pub poses_evaluated: usize,
+}
+
+/// ROI centres `padding + stride·k` in x and y, keeping those below `extent − 2·padding`
+/// (SPEC §8: 15 × 11 = 165 at 640×480 with the defaults).
+pub fn roi_centres(width: u32, height: u32, stride: u32, padding: u32) -> Vec<(f64, f64)> {
+    let axis = |extent: u32| -> Vec<f64> {
+        let stride = stride.max(1) as u64;
+        let limit = (extent as i64 - 2 * padding as i64).max(0) as u64;
+        (0..).map(|k: u64| padding as u64 + stride * k).take_while(|&c| c < limit).map(|c| c as f64).collect()
+    };
+    let (xs, ys) = (axis(width), axis(height));
+    ys.iter().flat_map(|&y| xs.iter().map(move |&x| (x, y))).collect()
+}
+
+/// The 900 poses of one patch (5×5 positions × 36 angles), in patch coordinates.
+pub fn grid_poses() -> Vec<(f32, f32, f32)> {
+    let mut poses = Vec::with_capacity(GRID_POSITIONS.len().pow(2) * ANGLES);
+    for &v in &GRID_POSITIONS {
+        for &u in &GRID_POSITIONS {
+            for a in 0..ANGLES {
+                poses.push((u, v, angle(a)));
+            }
+        }
+    }
+    poses
+}
+
+fn angle(a: usize) -> f32 {
+    (a as f64 * std::f64::consts::PI / ANGLES as f64) as f32
+}
+
+/// The best grasp of one patch, if any pose reaches the threshold, and the poses scored.
+fn patch_grasp(model: &Model, frame: &Frame, crop: &Crop, grid: &[(f32, f32, f32)], p: &Params) -> PatchResult {
+    let features = model.features_for(frame, crop)?;
+    let scores = model.score_features(&features, grid)?;
+    let positive: Vec<&(f32, f32, f32)> =
+        grid.iter().zip(&scores).filter(|&(_, &s)| s >= p.threshold).map(|(q, _)| q).collect();
+    if positive.is_empty() {
+        return Ok((None, grid.len()));
+    }
+    let n = positive.len() as f64;
+    let u = positive.iter().map(|q| q.0 as f64).sum::<f64>() / n;
+    let v = positive.iter().map(|q| q.1 as f64).sum::<f64>() / n;
+    let mean_theta = circular_mean(positive.iter().map(|q| q.2 as f64)).unwrap_or(0.0);
+    let (theta, score, evaluated) = if p.reevaluate {
+        let poses: Vec<(f32, f32, f32)> = (0..ANGLES).map(|a| (u as f32, v as f32, angle(a))).collect();
+        let s = model.score_features(&features, &poses)?;
+        let (best, &score) = s.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).ok_or_else(|| {
+            ClassifierError::Run { name: model.name.clone(), detail: "no re-evaluation scores".into() }
+        })?;
+        (poses[best].2 as f64, score, grid.len() + ANGLES)
+    } else {
+        let s = model.score_features(&features, &[(u as f32, v as f32, mean_theta as f32)])?;
+        (mean_theta, s.first().copied().unwrap_or(0.0), grid.len() + 1)
+    };
+    let (x, y) = crop.to_image(u, v);
+    Ok((Some((GraspPose::new(x, y, normalize_angle(theta)), score)), evaluated))
+}
+
+type PatchResult = Result<(Option<(GraspPose, f32)>, usize), ClassifierError>;
+
+/// Runs multigrasp on a frame (SPEC §8). Patches run in parallel on rayon's pool.
+pub fn run(model: &Model, frame: &Frame, p: &Params) -> Result<Outcome, ClassifierError> {
+    let grid = grid_poses();
+    let crops: Vec<Crop> = roi_centres(frame.depth.width, frame.depth.height, p.stride, p.padding)
+        .into_iter()
+        .filter_map(|(x, y)| frame.crop_at(x, y))
+        .collect();
+    let results: Vec<PatchResult> = crops.par_iter().map(|crop| patch_grasp(model, frame, crop, &grid, p)).collect();
+    let mut grasps = Vec::new();
+    let mut poses_evaluated = 0;
+    for r in results {
+        let (found, n) = r?;
+        poses_evaluated += n;
+        // The average of positives from two objects can land between them: a re-evaluated grasp
+        // that no longer reaches the threshold is not reported (SPEC §8 keeps it; robots should not).
+        if let Some((g, score)) = found.filter(|&(_, s)| s >= p.threshold) {
+            let depth_m = center_depth(frame.depth, g.x, g.y).unwrap_or(0.0);
+            let width_m = frame.gripper.plate_distance;
+            let width_px = if depth_m > 0.0 { frame.fx * width_m / depth_m } else { 0.0 };
+            grasps.push(Grasp { x: g.x, y: g.y, theta: g.theta, score, depth_m, width_px, width_m });
+        }
+    }
+    grasps.sort_by(|a, b| b.score.total_cmp(&a.score));
+    Ok(Outcome { grasps, patches: crops.len(), poses_evaluated })
+}
+
+/// The frame's IR (or, without IR, its depth) with the grasps drawn (thesis Fig. 3.19–3.21): each
+/// a closing line as long as the stroke at its depth, with the plates as red bars.
+pub fn draw(frame: &Frame, grasps: &[Grasp]) -> image::RgbImage {
+    let depth = frame.depth;
+    let gray = frame.ir.map(crate::imaging::IrImage::to_gray8).unwrap_or_else(|| depth.to_gray8());
+    let drawn: Vec<DrawnGrasp> = grasps
+        .iter()
+        .map(|g| DrawnGrasp {
+            x: g.x,
+            y: g.y,
+            theta: g.theta,
+            length: frame.fx * frame.gripper.stroke / g.depth_m.max(1e-3),
+            score: g.score,
+        })
+        .collect();
+    draw_grasps(depth.width, depth.height, &gray, &drawn)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn roi_grid_is_the_thesis_165_at_640x480() {
+        let c = roi_centres(640, 480, 40, 20);
+        assert_eq!(c.len(), 165);
+        assert_eq!(c[0], (20.0, 20.0));
+        assert_eq!(*c.last().unwrap(), (580.0, 420.0));
+        assert!(roi_centres(30, 30, 40, 20).is_empty());
+    }
+
+    #[test]
+    fn grid_has_900_poses_on_50_px_steps_and_5_degrees() {
+        let g = grid_poses();
+        assert_eq!(g.len(), 900);
+        assert_eq!(g[0], (12.0, 12.0, 0.0));
+        assert!((g[1].2 - 5f32.to_radians()).abs() < 1e-6);
+        assert_eq!(g[899].0, 212.0);
+        assert!(g.iter().all(|q| q.2 < std::f32::consts::PI));
+    }
+}

@@ -1,0 +1,255 @@
+//! Inference over HTTP: `/classify`, `/multigrasp`, their stored-scene forms, the model list,
+//! readiness, bad input and overload — on the shipped models through tract.
+
+use axum::http::StatusCode;
+use grasplab::classifier::{Frame, Model};
+use grasplab::geometry::GraspPose;
+use grasplab::gripper::Gripper;
+use grasplab::imaging::{IrImage, png_gray8};
+use grasplab::multigrasp::{self, Params};
+use grasplab::synth::{SynthParams, SynthScene, render};
+use serde_json::{Value, json};
+
+use crate::fixtures::{Server, multipart};
+
+fn scene(w: u32, h: u32) -> SynthScene {
+    render(21, &SynthParams { width: w, height: h, ..SynthParams::default() })
+}
+
+fn ir_png(ir: &IrImage) -> Vec<u8> {
+    png_gray8(ir.width, ir.height, ir.to_gray8()).unwrap()
+}
+
+fn frame_parts(s: &SynthScene) -> Vec<(&'static str, Vec<u8>)> {
+    vec![("depth", s.depth.to_png16().unwrap()), ("ir", ir_png(&s.ir)), ("fx", s.fx.to_string().into_bytes())]
+}
+
+async fn post(server: &Server, uri: &str, parts: &[(&str, Vec<u8>)]) -> crate::fixtures::Reply {
+    let (ct, body) = multipart(parts);
+    server.raw("POST", uri, &ct, body).await
+}
+
+async fn loaded(f: impl FnOnce(&mut grasplab::web::Config)) -> Server {
+    let server = Server::with_config(f);
+    server.state.load_models().await.unwrap();
+    server
+}
+
+fn shipped(name: &str) -> Model {
+    Model::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("models/{name}.onnx"))).unwrap()
+}
+
+#[tokio::test]
+async fn readiness_and_the_model_list() {
+    let server = Server::new();
+    let r = server.get("/readyz").await;
+    assert_eq!(r.status, StatusCode::SERVICE_UNAVAILABLE, "not ready before the models are loaded");
+    assert_eq!(r.json()["models_loaded"], false);
+    server.get("/api/models").await.problem(503);
+    server.state.load_models().await.unwrap();
+    let r = server.get("/readyz").await;
+    assert_eq!(r.status, StatusCode::OK);
+    assert_eq!(r.json()["models"]["grasp-ir-depth"], "loaded");
+    let list = server.get("/api/models").await.json();
+    let names: Vec<&str> = list["models"].as_array().unwrap().iter().map(|m| m["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["grasp-depth", "grasp-ir-depth"]);
+    let ir_depth = &list["models"][1];
+    assert_eq!(ir_depth["channels"], json!(["ir", "depth"]));
+    assert_eq!(ir_depth["card"]["input_size"], 224);
+    let r = server.raw("POST", "/api/models/reload", "application/json", Vec::new()).await;
+    assert_eq!(r.status, StatusCode::OK);
+    assert_eq!(r.json()["models"].as_array().unwrap().len(), 2);
+}
+
+#[tokio::test]
+async fn a_broken_model_is_reported_and_the_others_serve() {
+    let models = tempfile::tempdir().unwrap();
+    let shipped_dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
+    for ext in ["onnx", "json"] {
+        std::fs::copy(shipped_dir.join(format!("grasp-depth.{ext}")), models.path().join(format!("grasp-depth.{ext}")))
+            .unwrap();
+    }
+    std::fs::write(models.path().join("grasp-ir-depth.onnx"), b"truncated").unwrap();
+    std::fs::copy(shipped_dir.join("grasp-ir-depth.json"), models.path().join("grasp-ir-depth.json")).unwrap();
+    let dir = models.path().to_path_buf();
+    let server = loaded(move |c| c.models = dir).await;
+    let ready = server.get("/readyz").await.json();
+    assert!(ready["models"]["grasp-ir-depth"]["error"].as_str().is_some_and(|e| !e.is_empty()), "{ready}");
+    assert_eq!(ready["models"]["grasp-depth"], "loaded");
+    let list = server.get("/api/models").await.json();
+    assert_eq!(list["models"][1]["loaded"], false);
+
+    let s = scene(160, 120);
+    let poses = json!([{"x": 80, "y": 60, "theta": 0.5}]).to_string().into_bytes();
+    let mut parts = frame_parts(&s);
+    parts.push(("poses", poses.clone()));
+    let p = post(&server, "/classify", &parts).await.problem(422);
+    assert_eq!(p["field"], "model");
+    assert!(p["detail"].as_str().unwrap().contains("failed to load"), "{p}");
+    parts.push(("model", b"grasp-depth".to_vec()));
+    let r = post(&server, "/classify", &parts).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", String::from_utf8_lossy(&r.body));
+}
+
+#[tokio::test]
+async fn classify_scores_equal_the_onnx_on_the_spec_patch() {
+    let server = loaded(|_| {}).await;
+    let s = scene(320, 240);
+    let poses: Vec<GraspPose> = (0..30)
+        .map(|i| GraspPose { x: 10.0 + 10.0 * i as f64, y: 20.0 + 7.0 * i as f64, theta: 0.1 * i as f64 })
+        .collect();
+    let body: Vec<Value> = poses.iter().map(|p| json!({"x": p.x, "y": p.y, "theta": p.theta})).collect();
+    let mut parts = frame_parts(&s);
+    parts.push(("poses", Value::from(body).to_string().into_bytes()));
+    let r = post(&server, "/classify", &parts).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", String::from_utf8_lossy(&r.body));
+    let v = r.json();
+    assert_eq!(v["model"], "grasp-ir-depth");
+    let scores = v["scores"].as_array().unwrap();
+    assert_eq!(scores.len(), 30);
+    let m = shipped("grasp-ir-depth");
+    let frame = Frame { depth: &s.depth, ir: Some(&s.ir), fx: s.fx, gripper: Gripper::default() };
+    for (p, got) in poses.iter().zip(scores) {
+        assert_eq!(got["x"].as_f64().unwrap(), p.x);
+        let crop = frame.crop_at(p.x, p.y).unwrap();
+        let ch = m.channels_for(&frame, &crop).unwrap();
+        let refs: Vec<&[f32]> = ch.iter().map(Vec::as_slice).collect();
+        let (u, v) = crop.to_patch(p.x, p.y);
+        let direct = m.score_unsplit(&refs, &[(u as f32, v as f32, p.theta as f32)]).unwrap()[0] as f64;
+        let served = got["score"].as_f64().unwrap();
+        assert!((served - direct).abs() < 1e-4, "{p:?}: served {served}, ONNX {direct}");
+    }
+
+    // The same poses on the stored scene give the same scores.
+    let up = server
+        .upload(&[("depth", s.depth.to_png16().unwrap()), ("ir", ir_png(&s.ir)), ("fx", s.fx.to_string().into_bytes())])
+        .await;
+    let id = up.json()["id"].as_i64().unwrap();
+    let body: Vec<Value> = poses.iter().map(|p| json!({"x": p.x, "y": p.y, "theta": p.theta})).collect();
+    let r = server.json("POST", &format!("/api/scenes/{id}/classify"), &json!({"poses": body})).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", String::from_utf8_lossy(&r.body));
+    let stored = r.json();
+    for (a, b) in stored["scores"].as_array().unwrap().iter().zip(scores) {
+        assert!((a["score"].as_f64().unwrap() - b["score"].as_f64().unwrap()).abs() < 1e-6);
+    }
+}
+
+#[tokio::test]
+async fn multigrasp_answers_json_and_png() {
+    let server = loaded(|_| {}).await;
+    let s = scene(640, 480);
+    let r = post(&server, "/multigrasp", &frame_parts(&s)).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", String::from_utf8_lossy(&r.body));
+    let v = r.json();
+    assert_eq!(v["patches"], 165);
+    assert!(v["poses_evaluated"].as_u64().unwrap() >= 165 * 900);
+    for key in ["decode", "inference", "total"] {
+        assert!(v["timings_ms"][key].as_f64().is_some_and(|t| t >= 0.0), "{key}");
+    }
+    // The library's answer on the same frame, grasp for grasp.
+    let m = shipped("grasp-ir-depth");
+    let frame = Frame { depth: &s.depth, ir: Some(&s.ir), fx: s.fx, gripper: Gripper::default() };
+    let want = multigrasp::run(&m, &frame, &Params::default()).unwrap();
+    let got = v["grasps"].as_array().unwrap();
+    assert_eq!(got.len(), want.grasps.len());
+    assert!(!got.is_empty());
+    for (g, w) in got.iter().zip(&want.grasps) {
+        assert!((g["x"].as_f64().unwrap() - w.x).abs() < 1e-9 && (g["theta"].as_f64().unwrap() - w.theta).abs() < 1e-9);
+        assert!((g["score"].as_f64().unwrap() - w.score as f64).abs() < 1e-6);
+        for key in ["depth_m", "width_px", "width_m"] {
+            assert!(g[key].as_f64().is_some_and(|x| x > 0.0), "{key} in {g}");
+        }
+    }
+
+    let r = post(&server, "/multigrasp?format=png", &frame_parts(&s)).await;
+    assert_eq!(r.status, StatusCode::OK);
+    assert_eq!(r.content_type, "image/png");
+    let img = image::load_from_memory(&r.body).unwrap();
+    assert_eq!((img.width(), img.height()), (640, 480));
+
+    // Stored scene: the annotator's predict.
+    let up = server.upload(&frame_parts(&s)).await;
+    let id = up.json()["id"].as_i64().unwrap();
+    let r = server.json("POST", &format!("/api/scenes/{id}/multigrasp"), &json!({"threshold": 0.5})).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", String::from_utf8_lossy(&r.body));
+    assert_eq!(r.json()["grasps"].as_array().unwrap().len(), want.grasps.len());
+}
+
+#[tokio::test]
+async fn bad_inference_input_names_the_field() {
+    let server = loaded(|c| c.max_poses = 3).await;
+    let s = scene(160, 120);
+    let good_poses = json!([{"x": 80, "y": 60, "theta": 0.5}]).to_string().into_bytes();
+    let with = |extra: &[(&'static str, Vec<u8>)], drop: &[&str]| {
+        let mut p: Vec<(&str, Vec<u8>)> = frame_parts(&s).into_iter().filter(|(n, _)| !drop.contains(n)).collect();
+        p.extend(extra.iter().cloned());
+        p
+    };
+    let cases: Vec<(Vec<(&str, Vec<u8>)>, &str)> = vec![
+        (with(&[("poses", good_poses.clone())], &["depth"]), "depth"),
+        (with(&[("poses", good_poses.clone())], &["ir"]), "ir"),
+        (with(&[("poses", good_poses.clone())], &["ir"]).into_iter().chain([("ir", vec![1, 2, 3])]).collect(), "ir"),
+        (
+            with(&[("poses", good_poses.clone())], &["ir"])
+                .into_iter()
+                .chain([("ir", png_gray8(80, 60, vec![0; 4800]).unwrap())])
+                .collect(),
+            "ir",
+        ),
+        (with(&[], &[]), "poses"),
+        (with(&[("poses", b"[{\"x\": 1".to_vec())], &[]), "poses"),
+        (with(&[("poses", br#"[{"x": "NaN", "y": 1, "theta": 0}]"#.to_vec())], &[]), "poses[0].x"),
+        (with(&[("poses", br#"[{"x": 1, "y": 500, "theta": 0}]"#.to_vec())], &[]), "poses[0].y"),
+        (
+            with(&[("poses", Value::from(vec![json!({"x": 1, "y": 1, "theta": 0}); 4]).to_string().into_bytes())], &[]),
+            "poses",
+        ),
+        (with(&[("poses", good_poses.clone()), ("model", b"grasp-rgb".to_vec())], &[]), "model"),
+        (with(&[("poses", good_poses.clone()), ("fx", b"-3".to_vec())], &["fx"]), "fx"),
+        (with(&[("poses", good_poses.clone()), ("colour", b"red".to_vec())], &[]), "multipart"),
+    ];
+    for (parts, field) in cases {
+        let p = post(&server, "/classify", &parts).await.problem(422);
+        assert_eq!(p["field"], field, "{p}");
+    }
+    for (extra, field) in [
+        (("threshold", b"1.5".to_vec()), "threshold"),
+        (("stride", b"0".to_vec()), "stride"),
+        (("padding", b"2.5".to_vec()), "padding"),
+        (("reevaluate", b"maybe".to_vec()), "reevaluate"),
+    ] {
+        let p = post(&server, "/multigrasp", &with(&[extra], &[])).await.problem(422);
+        assert_eq!(p["field"], field, "{p}");
+    }
+    let p = post(&server, "/multigrasp?format=gif", &frame_parts(&s)).await.problem(422);
+    assert_eq!(p["field"], "format");
+    server.json("POST", "/api/scenes/999/classify", &json!({"poses": []})).await.problem(404);
+    // Still serving.
+    let r = post(&server, "/classify", &with(&[("poses", good_poses)], &[])).await;
+    assert_eq!(r.status, StatusCode::OK);
+}
+
+#[tokio::test]
+async fn overload_is_refused_with_retry_after() {
+    let server = loaded(|c| {
+        c.workers = 1;
+        c.queue = 0;
+    })
+    .await;
+    let s = scene(640, 480);
+    let (ct, body) = multipart(&frame_parts(&s));
+    let (a, b) = tokio::join!(
+        server.raw("POST", "/multigrasp", &ct, body.clone()),
+        server.raw("POST", "/multigrasp", &ct, body.clone())
+    );
+    let mut statuses = [a.status.as_u16(), b.status.as_u16()];
+    statuses.sort();
+    assert_eq!(statuses, [200, 503]);
+    let refused = if a.status.as_u16() == 503 { &a } else { &b };
+    let p = refused.problem(503);
+    assert_eq!(p["retry_after_s"], 1);
+    assert_eq!(refused.headers.get("retry-after").unwrap(), "1");
+    assert_eq!(server.state.queue_depth(), 0);
+    // Once the first is done, the next gets in.
+    assert_eq!(server.raw("POST", "/multigrasp", &ct, body).await.status, StatusCode::OK);
+}

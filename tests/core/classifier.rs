@@ -1,0 +1,128 @@
+//! The classifier and multigrasp on the shipped models, through tract: the split (trunk once,
+//! head per pose batch) equals the unsplit ONNX graph, sharing the trunk equals scoring one pose
+//! at a time, and image-level scoring equals scoring the SPEC §5 patch directly.
+
+use std::path::Path;
+
+use grasplab::classifier::{Frame, Model, Registry, classify};
+use grasplab::geometry::GraspPose;
+use grasplab::gripper::Gripper;
+use grasplab::multigrasp::{self, Params};
+use grasplab::rng::Rng;
+use grasplab::synth::{SynthParams, render};
+
+fn model(name: &str) -> Model {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("models").join(format!("{name}.onnx"));
+    Model::load(&path).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+fn random_patch(rng: &mut Rng, channels: usize) -> Vec<Vec<f32>> {
+    // Smooth blobs rather than white noise, so the scores spread over (0, 1).
+    (0..channels)
+        .map(|c| {
+            let (ax, ay) = (rng.range(0.01, 0.06), rng.range(0.01, 0.06));
+            (0..224 * 224)
+                .map(|i| {
+                    let (x, y) = ((i % 224) as f64, (i / 224) as f64);
+                    (127.5 + 127.5 * (ax * x + c as f64).sin() * (ay * y).cos()).round() as f32
+                })
+                .collect()
+        })
+        .collect()
+}
+
+fn random_poses(rng: &mut Rng, n: usize) -> Vec<(f32, f32, f32)> {
+    (0..n).map(|_| (rng.range(0.0, 223.0) as f32, rng.range(0.0, 223.0) as f32, rng.range(0.0, 3.14) as f32)).collect()
+}
+
+#[test]
+fn split_plans_equal_the_unsplit_graph_and_one_pose_at_a_time() {
+    let mut rng = Rng::new(11);
+    for name in ["grasp-ir-depth", "grasp-depth"] {
+        let m = model(name);
+        for _ in 0..3 {
+            let patch = random_patch(&mut rng, m.channels.len());
+            let refs: Vec<&[f32]> = patch.iter().map(Vec::as_slice).collect();
+            let poses = random_poses(&mut rng, 300);
+            let shared = m.score(&refs, &poses).unwrap();
+            let unsplit = m.score_unsplit(&refs, &poses).unwrap();
+            assert_eq!(shared.len(), 300);
+            let spread = shared.iter().fold(0f32, |a, &s| a.max(s)) - shared.iter().fold(1f32, |a, &s| a.min(s));
+            assert!(spread > 1e-3, "{name}: scores do not vary, the check would be void");
+            for (i, (a, b)) in shared.iter().zip(&unsplit).enumerate() {
+                assert!((a - b).abs() < 1e-4, "{name} pose {i}: split {a} vs unsplit {b}");
+            }
+            // The naive path: every pose on its own, the trunk re-run each time.
+            for i in (0..300).step_by(37) {
+                let one = m.score_unsplit(&refs, &poses[i..=i]).unwrap()[0];
+                assert!((one - shared[i]).abs() < 1e-4, "{name} pose {i}: alone {one} vs batched {}", shared[i]);
+            }
+        }
+    }
+}
+
+#[test]
+fn image_poses_score_as_their_spec_patch_does() {
+    let scene = render(5, &SynthParams { width: 320, height: 240, ..SynthParams::default() });
+    let frame = Frame { depth: &scene.depth, ir: Some(&scene.ir), fx: scene.fx, gripper: Gripper::default() };
+    let m = model("grasp-ir-depth");
+    let mut rng = Rng::new(3);
+    let mut poses: Vec<GraspPose> =
+        (0..40).map(|_| GraspPose::new(rng.range(0.0, 319.0), rng.range(0.0, 239.0), rng.range(0.0, 3.14))).collect();
+    // Several angles at one centre share a patch.
+    poses.extend((0..6).map(|k| GraspPose::new(160.0, 120.0, k as f64 * 0.5)));
+    let scores = classify(&m, &frame, &poses).unwrap();
+    for (p, &s) in poses.iter().zip(&scores) {
+        let crop = frame.crop_at(p.x, p.y).unwrap();
+        let channels = m.channels_for(&frame, &crop).unwrap();
+        let refs: Vec<&[f32]> = channels.iter().map(Vec::as_slice).collect();
+        let (u, v) = crop.to_patch(p.x, p.y);
+        let direct = m.score_unsplit(&refs, &[(u as f32, v as f32, p.theta as f32)]).unwrap()[0];
+        assert!((s - direct).abs() < 1e-4, "pose {p:?}: served {s} vs direct {direct}");
+    }
+    // A depth-only frame cannot feed the IR model.
+    let no_ir = Frame { ir: None, ..frame };
+    assert!(classify(&m, &no_ir, &poses[..1]).unwrap_err().to_string().contains("ir"));
+}
+
+#[test]
+fn multigrasp_reports_grasps_from_the_grid() {
+    let scene = render(9, &SynthParams::default());
+    let frame = Frame { depth: &scene.depth, ir: Some(&scene.ir), fx: scene.fx, gripper: Gripper::default() };
+    let m = model("grasp-ir-depth");
+    let out = multigrasp::run(&m, &frame, &Params::default()).unwrap();
+    assert_eq!(out.patches, 165);
+    assert!(out.poses_evaluated >= 165 * 900);
+    assert_eq!((out.poses_evaluated - 165 * 900) % 36, 0, "36 re-evaluated angles per patch with positives");
+    assert!(out.poses_evaluated - 165 * 900 >= 36 * out.grasps.len());
+    assert!(!out.grasps.is_empty(), "a bin full of parts has grasps");
+    for w in out.grasps.windows(2) {
+        assert!(w[0].score >= w[1].score, "best first");
+    }
+    for g in &out.grasps {
+        assert!((0.0..std::f64::consts::PI).contains(&g.theta));
+        assert!(g.x >= 0.0 && g.x <= 639.0 && g.y >= 0.0 && g.y <= 479.0);
+        assert!(g.depth_m > 0.3 && g.depth_m < 2.0, "{g:?}");
+        assert!((g.width_px - frame.fx * 0.02 / g.depth_m).abs() < 1e-9 && g.width_m == 0.02);
+        assert!(g.score >= 0.5, "only grasps that reach the threshold are reported, {g:?}");
+    }
+    // A higher threshold never finds more grasps.
+    let strict = multigrasp::run(&m, &frame, &Params { threshold: 0.9, ..Params::default() }).unwrap();
+    assert!(strict.grasps.len() <= out.grasps.len());
+}
+
+#[test]
+fn a_bad_model_file_is_reported_and_the_others_load() {
+    let dir = tempfile::tempdir().unwrap();
+    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
+    for ext in ["onnx", "json"] {
+        std::fs::copy(models.join(format!("grasp-depth.{ext}")), dir.path().join(format!("grasp-depth.{ext}")))
+            .unwrap();
+    }
+    std::fs::write(dir.path().join("broken.onnx"), b"not an onnx file").unwrap();
+    std::fs::write(dir.path().join("broken.json"), br#"{"channels": ["depth"]}"#).unwrap();
+    let reg = Registry::load_dir(dir.path());
+    assert!(reg.get("grasp-depth").is_some());
+    assert!(reg.get("broken").is_none());
+    assert!(reg.models["broken"].as_ref().is_err());
+}
