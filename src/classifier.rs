@@ -60,9 +60,9 @@ pub enum ClassifierError {
 
 type Plan = Arc<TypedSimplePlan>;
 
-/// What the trunk computed for one patch: the tensors where the ONNX graph's pose-independent part
-/// feeds its pose-dependent part (the per-patch half of the first fully connected layer, SPEC §6).
-/// Computed once per patch and reused for any number of pose batches (thesis 3.8).
+/// What the trunk computed for one patch: the tensors where the ONNX graph's patch-only part
+/// feeds the part that also depends on poses (the per-patch half of the first fully connected
+/// layer, SPEC §6). Computed once per patch and reused for any number of pose batches (thesis 3.8).
 #[derive(Clone)]
 pub struct Features {
     values: TVec<TValue>,
@@ -74,12 +74,39 @@ impl std::fmt::Debug for Features {
     }
 }
 
+/// What the pose-only part of the graph computed for a batch of poses (their encoding and the
+/// per-pose half of the first fully connected layer). Poses given in the same patch coordinates
+/// on many patches — multigrasp's grid — are encoded once for all of them.
+#[derive(Clone)]
+pub struct EncodedPoses {
+    values: TVec<TValue>,
+    len: usize,
+}
+
+impl EncodedPoses {
+    /// How many poses.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+}
+
+impl std::fmt::Debug for EncodedPoses {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("EncodedPoses").field("poses", &self.len).finish()
+    }
+}
+
 /// One loaded model: its card and its optimised plans.
 ///
-/// The ONNX graph is split mechanically at the tensors that depend on `patches` but not on
-/// `poses` and feed nodes that depend on `poses`: the trunk plan computes them once per patch,
-/// the head plan takes them with a batch of poses. Both are tract plans of the one ONNX file;
-/// the unsplit plan is kept too, as the definition the split is checked against.
+/// The ONNX graph is split mechanically by what each tensor depends on: `patches` only (the
+/// trunk plan), `poses` only (the pose plan), or both (the joint plan, fed by the tensors where
+/// the first two meet it). All three are tract plans of the one ONNX file; the unsplit plan is
+/// kept as the definition the split is checked against.
 pub struct Model {
     /// The model's name (file stem).
     pub name: String,
@@ -88,7 +115,8 @@ pub struct Model {
     /// Input channels in order, e.g. `["ir", "depth"]`.
     pub channels: Vec<String>,
     trunk: Plan,
-    head: Plan,
+    poses: Plan,
+    joint: Plan,
     full: Plan,
 }
 
@@ -98,13 +126,17 @@ impl std::fmt::Debug for Model {
     }
 }
 
-/// The trunk graph (patches → frontier) and the head graph (frontier + poses → success) of a model.
+/// The three graphs of a model and the tensors that join them.
 struct Split {
     trunk: tract_onnx::pb::ModelProto,
-    head: tract_onnx::pb::ModelProto,
+    poses: tract_onnx::pb::ModelProto,
+    joint: tract_onnx::pb::ModelProto,
+    /// Inputs of the joint graph from the trunk, then from the pose graph.
+    patch_side: Vec<String>,
+    pose_side: Vec<String>,
 }
 
-fn float_input(name: &str) -> tract_onnx::pb::ValueInfoProto {
+fn float_value(name: &str) -> tract_onnx::pb::ValueInfoProto {
     use tract_onnx::pb;
     pb::ValueInfoProto {
         name: name.to_string(),
@@ -116,7 +148,7 @@ fn float_input(name: &str) -> tract_onnx::pb::ValueInfoProto {
     }
 }
 
-/// Splits the graph between its `patches`-only part and its `poses`-dependent part.
+/// Splits the graph into its `patches`-only, `poses`-only and joint parts.
 fn split(proto: &tract_onnx::pb::ModelProto) -> Result<Split, String> {
     use std::collections::HashSet;
     let graph = proto.graph.as_ref().ok_or("no graph")?;
@@ -129,9 +161,8 @@ fn split(proto: &tract_onnx::pb::ModelProto) -> Result<Split, String> {
     // ONNX lists nodes in topological order, so one pass propagates both dependencies.
     let mut on_patches: HashSet<&str> = HashSet::from([patches]);
     let mut on_poses: HashSet<&str> = HashSet::from([poses]);
-    let mut frontier: Vec<String> = Vec::new();
-    let mut head_nodes = Vec::new();
-    let mut trunk_nodes = Vec::new();
+    let (mut trunk_nodes, mut pose_nodes, mut joint_nodes) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut patch_side, mut pose_side): (Vec<String>, Vec<String>) = (Vec::new(), Vec::new());
     for node in &graph.node {
         let p = node.input.iter().any(|i| on_patches.contains(i.as_str()));
         let q = node.input.iter().any(|i| on_poses.contains(i.as_str()));
@@ -143,45 +174,61 @@ fn split(proto: &tract_onnx::pb::ModelProto) -> Result<Split, String> {
                 on_poses.insert(o);
             }
         }
-        if q {
-            for i in &node.input {
-                if on_patches.contains(i.as_str()) && !on_poses.contains(i.as_str()) && !frontier.contains(i) {
-                    frontier.push(i.clone());
+        match (p, q) {
+            (true, true) => {
+                for i in &node.input {
+                    let (ip, iq) = (on_patches.contains(i.as_str()), on_poses.contains(i.as_str()));
+                    if ip && !iq && !patch_side.contains(i) {
+                        patch_side.push(i.clone());
+                    }
+                    if iq && !ip && !pose_side.contains(i) {
+                        pose_side.push(i.clone());
+                    }
                 }
+                joint_nodes.push(node.clone());
             }
-            head_nodes.push(node.clone());
-        } else if p {
-            trunk_nodes.push(node.clone());
-        } else {
-            // Constants and the like: either side may need them.
-            trunk_nodes.push(node.clone());
-            head_nodes.push(node.clone());
+            (true, false) => trunk_nodes.push(node.clone()),
+            (false, true) => pose_nodes.push(node.clone()),
+            // Constants and the like: any part may need them.
+            (false, false) => {
+                trunk_nodes.push(node.clone());
+                pose_nodes.push(node.clone());
+                joint_nodes.push(node.clone());
+            }
         }
     }
-    if frontier.is_empty() {
+    if patch_side.is_empty() || pose_side.is_empty() {
         return Err("the poses never meet the patches' features".into());
     }
-    let initializer_inputs: Vec<_> =
-        graph.input.iter().filter(|i| i.name != patches && i.name != poses).cloned().collect();
-    let mut trunk = proto.clone();
-    let mut head = proto.clone();
-    if let Some(g) = trunk.graph.as_mut() {
-        g.node = trunk_nodes;
-        g.input = graph.input.iter().filter(|i| i.name == patches).cloned().chain(initializer_inputs.clone()).collect();
-        g.output = frontier.iter().map(|n| float_input(n)).collect();
-        g.value_info.clear();
-    }
-    if let Some(g) = head.graph.as_mut() {
-        g.node = head_nodes;
-        g.input = frontier
-            .iter()
-            .map(|n| float_input(n))
-            .chain(graph.input.iter().filter(|i| i.name == poses).cloned())
-            .chain(initializer_inputs)
-            .collect();
-        g.value_info.clear();
-    }
-    Ok(Split { trunk, head })
+    let consts: Vec<_> = graph.input.iter().filter(|i| i.name != patches && i.name != poses).cloned().collect();
+    let named = |n: &str| graph.input.iter().filter(|i| i.name == n).cloned().collect::<Vec<_>>();
+    let part = |nodes, inputs: Vec<tract_onnx::pb::ValueInfoProto>, outputs: Option<&[String]>| {
+        let mut m = proto.clone();
+        if let Some(g) = m.graph.as_mut() {
+            g.node = nodes;
+            g.input = inputs.into_iter().chain(consts.iter().cloned()).collect();
+            if let Some(outs) = outputs {
+                g.output = outs.iter().map(|n| float_value(n)).collect();
+            }
+            g.value_info.clear();
+        }
+        m
+    };
+    let trunk = part(trunk_nodes, named(patches), Some(&patch_side));
+    let pose = part(pose_nodes, named(poses), Some(&pose_side));
+    let joint_inputs = patch_side.iter().chain(&pose_side).map(|n| float_value(n)).collect();
+    let joint = part(joint_nodes, joint_inputs, None);
+    Ok(Split { trunk, poses: pose, joint, patch_side, pose_side })
+}
+
+/// A fact with every symbolic dimension replaced by `n` (the pose count, the only symbol).
+fn with_symbol(fact: &TypedFact, n: &TDim) -> InferenceFact {
+    let dims: Vec<TDim> = fact.shape.iter().map(|d| if d.to_i64().is_ok() { d.clone() } else { n.clone() }).collect();
+    InferenceFact::dt_shape(fact.datum_type, dims)
+}
+
+fn output_facts(model: &TypedModel) -> TractResult<Vec<TypedFact>> {
+    (0..model.outputs.len()).map(|i| model.output_fact(i).cloned()).collect()
 }
 
 impl Model {
@@ -202,35 +249,38 @@ impl Model {
             return Err(card_err(format!("channels {channels:?} must be ir and/or depth")));
         }
         let load = |e: TractError| ClassifierError::Load { name: name.clone(), detail: format!("{e:#}") };
-        let onnx_fw = tract_onnx::onnx();
-        let proto = onnx_fw.proto_model_for_path(onnx).map_err(load)?;
-        let c = channels.len();
-        let patch_fact: InferenceFact = f32::fact([1, c, INPUT_SIZE, INPUT_SIZE]).into();
+        let fw = tract_onnx::onnx();
+        let proto = fw.proto_model_for_path(onnx).map_err(load)?;
+        let patch_fact: InferenceFact = f32::fact([1, channels.len(), INPUT_SIZE, INPUT_SIZE]).into();
 
-        let mut full = onnx_fw.model_for_proto_model(&proto).map_err(load)?;
+        let mut full = fw.model_for_proto_model(&proto).map_err(load)?;
         let n: TDim = full.symbols.sym("N").into();
         let pose_fact: InferenceFact = f32::fact([1.to_dim(), n, 3.to_dim()]).into();
         full.set_input_fact(0, patch_fact.clone()).and_then(|_| full.set_input_fact(1, pose_fact)).map_err(load)?;
         let full = full.into_optimized().and_then(|m| m.into_runnable()).map_err(load)?;
 
         let parts = split(&proto).map_err(|detail| ClassifierError::Load { name: name.clone(), detail })?;
-        let mut trunk = onnx_fw.model_for_proto_model(&parts.trunk).map_err(load)?;
+        let mut trunk = fw.model_for_proto_model(&parts.trunk).map_err(load)?;
         trunk.set_input_fact(0, patch_fact).map_err(load)?;
         let trunk = trunk.into_typed().map_err(load)?;
-        let frontier: Vec<TypedFact> = (0..trunk.outputs.len())
-            .map(|i| trunk.output_fact(i).cloned())
-            .collect::<TractResult<_>>()
-            .map_err(load)?;
+        let patch_facts = output_facts(&trunk).map_err(load)?;
         let trunk = trunk.into_optimized().and_then(|m| m.into_runnable()).map_err(load)?;
 
-        let mut head = onnx_fw.model_for_proto_model(&parts.head).map_err(load)?;
-        let n: TDim = head.symbols.sym("N").into();
-        for (i, fact) in frontier.iter().enumerate() {
-            head.set_input_fact(i, InferenceFact::from(fact.clone())).map_err(load)?;
+        let mut poses = fw.model_for_proto_model(&parts.poses).map_err(load)?;
+        let n: TDim = poses.symbols.sym("N").into();
+        poses.set_input_fact(0, f32::fact([1.to_dim(), n, 3.to_dim()]).into()).map_err(load)?;
+        let poses = poses.into_typed().map_err(load)?;
+        let pose_facts = output_facts(&poses).map_err(load)?;
+        let poses = poses.into_optimized().and_then(|m| m.into_runnable()).map_err(load)?;
+
+        let mut joint = fw.model_for_proto_model(&parts.joint).map_err(load)?;
+        let n: TDim = joint.symbols.sym("N").into();
+        for (i, fact) in patch_facts.iter().chain(&pose_facts).enumerate() {
+            joint.set_input_fact(i, with_symbol(fact, &n)).map_err(load)?;
         }
-        head.set_input_fact(frontier.len(), f32::fact([1.to_dim(), n, 3.to_dim()]).into()).map_err(load)?;
-        let head = head.into_optimized().and_then(|m| m.into_runnable()).map_err(load)?;
-        Ok(Self { name, card, channels, trunk, head, full })
+        let joint = joint.into_optimized().and_then(|m| m.into_runnable()).map_err(load)?;
+        debug_assert_eq!(parts.patch_side.len() + parts.pose_side.len(), patch_facts.len() + pose_facts.len());
+        Ok(Self { name, card, channels, trunk, poses, joint, full })
     }
 
     /// Whether the model reads the IR channel.
@@ -281,16 +331,30 @@ impl Model {
         Ok(Features { values })
     }
 
-    /// Success probabilities of `poses` `(x, y, θ)` in patch coordinates on the patch whose
-    /// trunk gave `features`.
-    pub fn score_features(&self, features: &Features, poses: &[(f32, f32, f32)]) -> Result<Vec<f32>, ClassifierError> {
+    /// Runs the pose-only part of the graph on poses `(x, y, θ)` in patch coordinates.
+    pub fn encode(&self, poses: &[(f32, f32, f32)]) -> Result<EncodedPoses, ClassifierError> {
+        if poses.is_empty() {
+            return Ok(EncodedPoses { values: TVec::new(), len: 0 });
+        }
+        let values =
+            self.poses.run(tvec!(self.pose_tensor(poses)?.into())).map_err(|e| self.run_err(format!("{e:#}")))?;
+        Ok(EncodedPoses { values, len: poses.len() })
+    }
+
+    /// Success probabilities of encoded poses on the patch whose trunk gave `features`.
+    pub fn score_encoded(&self, features: &Features, poses: &EncodedPoses) -> Result<Vec<f32>, ClassifierError> {
         if poses.is_empty() {
             return Ok(Vec::new());
         }
-        let mut inputs = features.values.clone();
-        inputs.push(self.pose_tensor(poses)?.into());
-        let out = self.head.run(inputs).map_err(|e| self.run_err(format!("{e:#}")))?;
+        let inputs: TVec<TValue> = features.values.iter().chain(&poses.values).cloned().collect();
+        let out = self.joint.run(inputs).map_err(|e| self.run_err(format!("{e:#}")))?;
         self.scores(out)
+    }
+
+    /// Success probabilities of `poses` `(x, y, θ)` in patch coordinates on the patch whose
+    /// trunk gave `features`.
+    pub fn score_features(&self, features: &Features, poses: &[(f32, f32, f32)]) -> Result<Vec<f32>, ClassifierError> {
+        self.score_encoded(features, &self.encode(poses)?)
     }
 
     /// Success probabilities of `poses` `(x, y, θ)` in patch coordinates on one patch: the

@@ -181,3 +181,87 @@ pub fn format_tables(model: &str, r: &Report) -> String {
     }
     out
 }
+
+/// How many of multigrasp's grasps at one threshold are truly graspable.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct GraspQuality {
+    /// The multigrasp threshold.
+    pub threshold: f64,
+    /// Grasps returned over all scenes.
+    pub returned: usize,
+    /// Of those, positive under SPEC §3 on the noise-free depth within the tolerances.
+    pub graspable: usize,
+}
+
+impl GraspQuality {
+    /// The fraction of returned grasps that are graspable (0 with none returned).
+    pub fn fraction(&self) -> f64 {
+        if self.returned == 0 { 0.0 } else { self.graspable as f64 / self.returned as f64 }
+    }
+}
+
+/// Whether a grasp is truly graspable: some pixel within `px` pixels and some angle within
+/// `deg` degrees (1° steps) is positive under SPEC §3 on `clean` (the noise-free depth).
+pub fn truly_graspable(
+    clean: &crate::imaging::DepthImage,
+    params: &crate::ground_truth::Params,
+    g: &crate::multigrasp::Grasp,
+    px: f64,
+    deg: f64,
+) -> bool {
+    let r = px.ceil() as i64;
+    let (cx, cy) = (g.x.round() as i64, g.y.round() as i64);
+    let steps = deg.floor() as i64;
+    for dy in -r..=r {
+        for dx in -r..=r {
+            let (x, y) = (cx + dx, cy + dy);
+            let near = ((x as f64 - g.x).powi(2) + (y as f64 - g.y).powi(2)).sqrt() <= px;
+            if !near || x < 0 || y < 0 || x >= clean.width as i64 || y >= clean.height as i64 {
+                continue;
+            }
+            for k in -steps..=steps {
+                let theta = g.theta + (k as f64).to_radians();
+                if crate::ground_truth::pose_positive(clean, params, x as u32, y as u32, theta) {
+                    return true;
+                }
+            }
+        }
+    }
+    false
+}
+
+/// Multigrasp's quality against exact geometry (issue: within 2 px and 10°): on each scene that
+/// has a noise-free depth (`depth_clean`, synthetic scenes), runs multigrasp at each threshold
+/// and checks every returned grasp with [`truly_graspable`].
+pub fn multigrasp_quality(
+    store: &Store,
+    model: &Model,
+    scene_ids: &[i64],
+    thresholds: &[f64],
+) -> Result<Vec<GraspQuality>, DatasetError> {
+    let mut out: Vec<GraspQuality> =
+        thresholds.iter().map(|&t| GraspQuality { threshold: t, ..Default::default() }).collect();
+    for &id in scene_ids {
+        let info = store.scene(id)?;
+        let Some(clean_png) = store.image(id, "depth_clean")? else { continue };
+        let limits = crate::imaging::Limits { max_width: info.width, max_height: info.height };
+        let clean = crate::imaging::decode_depth(&clean_png, info.depth_scale, limits)
+            .map_err(|e| DatasetError::Scene { scene: id, detail: e.to_string() })?;
+        let images = dataset::load_images(store, &info)?;
+        let frame = crate::classifier::Frame {
+            depth: &images.depth,
+            ir: images.ir.as_ref(),
+            fx: info.fx,
+            gripper: crate::gripper::Gripper::default(),
+        };
+        let gt = crate::ground_truth::Params { fx: info.fx, ..Default::default() };
+        for q in out.iter_mut() {
+            let params = crate::multigrasp::Params { threshold: q.threshold as f32, ..Default::default() };
+            let found = crate::multigrasp::run(model, &frame, &params)
+                .map_err(|e| DatasetError::Scene { scene: id, detail: e.to_string() })?;
+            q.returned += found.grasps.len();
+            q.graspable += found.grasps.par_iter().filter(|g| truly_graspable(&clean, &gt, g, 2.0, 10.0)).count();
+        }
+    }
+    Ok(out)
+}

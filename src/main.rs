@@ -94,6 +94,10 @@ struct MultigraspArgs {
     /// Write the IR (or depth) image with the grasps drawn.
     #[arg(long)]
     overlay: Option<PathBuf>,
+    /// Also write the network inputs of every patch as float32 .npy [P, C, 224, 224] (for
+    /// running the same patches through another runtime, e.g. benches/peer/).
+    #[arg(long)]
+    save_patches: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -119,6 +123,10 @@ struct EvalArgs {
     /// Also write the report as JSON.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Also measure multigrasp against the exact geometry of scenes with a noise-free depth
+    /// (synthetic): the fraction of returned grasps graspable within 2 px and 10°, at 0.5 and 0.7.
+    #[arg(long)]
+    multigrasp: bool,
 }
 
 #[derive(Args)]
@@ -451,6 +459,20 @@ fn run_eval(a: EvalArgs) -> Result<(), String> {
     let report = grasplab::evaluate::evaluate(&store, &model, &scenes, &opts).map_err(|e| e.to_string())?;
     println!("{}", grasplab::evaluate::format_tables(&a.model, &report));
     println!("({:.1} s)", started.elapsed().as_secs_f64());
+    if a.multigrasp {
+        let q =
+            grasplab::evaluate::multigrasp_quality(&store, &model, &scenes, &[0.5, 0.7]).map_err(|e| e.to_string())?;
+        println!("Multigrasp on {} scenes, against the noise-free depth (SPEC §3, within 2 px and 10°):", scenes.len());
+        for g in &q {
+            println!(
+                "  threshold {:.1}: {} grasps returned, {} graspable ({:.1} %)",
+                g.threshold,
+                g.returned,
+                g.graspable,
+                100.0 * g.fraction()
+            );
+        }
+    }
     if let Some(p) = &a.json {
         write(p, serde_json::to_string_pretty(&report).unwrap_or_default().as_bytes())?;
     }
@@ -546,6 +568,17 @@ fn run_multigrasp(a: MultigraspArgs) -> Result<(), String> {
                 g.width_px
             );
         }
+    }
+    if let Some(path) = &a.save_patches {
+        let crops = grasplab::multigrasp::crops(&frame, &params);
+        let mut bytes = Vec::new();
+        for crop in &crops {
+            for channel in l.model.channels_for(&frame, crop).map_err(|e| e.to_string())? {
+                bytes.extend(channel.iter().flat_map(|v| v.to_le_bytes()));
+            }
+        }
+        let shape = [crops.len(), l.model.channels.len(), grasplab::patch::INPUT_SIZE, grasplab::patch::INPUT_SIZE];
+        write(path, &imaging::npy_bytes("<f4", &shape, &bytes))?;
     }
     if let Some(p) = &a.overlay {
         let img = grasplab::multigrasp::draw(&frame, &out.grasps);

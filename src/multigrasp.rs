@@ -9,7 +9,7 @@
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::classifier::{ClassifierError, Frame, Model};
+use crate::classifier::{ClassifierError, EncodedPoses, Frame, Model};
 use crate::geometry::{GraspPose, circular_mean, normalize_angle};
 use crate::imaging::{DrawnGrasp, draw_grasps};
 use crate::patch::{Crop, center_depth};
@@ -98,9 +98,10 @@ fn angle(a: usize) -> f32 {
 }
 
 /// The best grasp of one patch, if any pose reaches the threshold, and the poses scored.
-fn patch_grasp(model: &Model, frame: &Frame, crop: &Crop, grid: &[(f32, f32, f32)], p: &Params) -> PatchResult {
+fn patch_grasp(model: &Model, frame: &Frame, crop: &Crop, grid: &Grid, p: &Params) -> PatchResult {
     let features = model.features_for(frame, crop)?;
-    let scores = model.score_features(&features, grid)?;
+    let scores = model.score_encoded(&features, &grid.encoded)?;
+    let grid = &grid.poses;
     let positive: Vec<&(f32, f32, f32)> =
         grid.iter().zip(&scores).filter(|&(_, &s)| s >= p.threshold).map(|(q, _)| q).collect();
     if positive.is_empty() {
@@ -127,13 +128,25 @@ fn patch_grasp(model: &Model, frame: &Frame, crop: &Crop, grid: &[(f32, f32, f32
 
 type PatchResult = Result<(Option<(GraspPose, f32)>, usize), ClassifierError>;
 
-/// Runs multigrasp on a frame (SPEC §8). Patches run in parallel on rayon's pool.
-pub fn run(model: &Model, frame: &Frame, p: &Params) -> Result<Outcome, ClassifierError> {
-    let grid = grid_poses();
-    let crops: Vec<Crop> = roi_centres(frame.depth.width, frame.depth.height, p.stride, p.padding)
+/// The per-patch grid: the same patch coordinates on every patch, so encoded once per request.
+struct Grid {
+    poses: Vec<(f32, f32, f32)>,
+    encoded: EncodedPoses,
+}
+
+/// The patches multigrasp evaluates: one SPEC §5 crop per ROI centre.
+pub fn crops(frame: &Frame, p: &Params) -> Vec<Crop> {
+    roi_centres(frame.depth.width, frame.depth.height, p.stride, p.padding)
         .into_iter()
         .filter_map(|(x, y)| frame.crop_at(x, y))
-        .collect();
+        .collect()
+}
+
+/// Runs multigrasp on a frame (SPEC §8). Patches run in parallel on rayon's pool.
+pub fn run(model: &Model, frame: &Frame, p: &Params) -> Result<Outcome, ClassifierError> {
+    let poses = grid_poses();
+    let grid = Grid { encoded: model.encode(&poses)?, poses };
+    let crops = crops(frame, p);
     let results: Vec<PatchResult> = crops.par_iter().map(|crop| patch_grasp(model, frame, crop, &grid, p)).collect();
     let mut grasps = Vec::new();
     let mut poses_evaluated = 0;

@@ -142,16 +142,19 @@ pub fn random_crop(rect: &RotatedRect, side: f64, positive: bool, width: u32, he
     Crop::inside(x, y, side, width, height)
 }
 
-/// Bilinear sample of a row-major `w`×`h` f32 image at `(x, y)`, clamped at the borders.
-fn bilinear(img: &[f32], w: usize, h: usize, x: f64, y: f64) -> f32 {
-    let x = x.clamp(0.0, (w - 1) as f64);
-    let y = y.clamp(0.0, (h - 1) as f64);
-    let (x0, y0) = (x.floor() as usize, y.floor() as usize);
-    let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
-    let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
-    let top = img[y0 * w + x0] * (1.0 - fx) + img[y0 * w + x1] * fx;
-    let bottom = img[y1 * w + x0] * (1.0 - fx) + img[y1 * w + x1] * fx;
-    top * (1.0 - fy) + bottom * fy
+/// Where one output pixel samples along one axis: the two source indices and the weight of the
+/// second, clamped at the borders exactly as a bilinear sample at that coordinate is.
+#[derive(Clone, Copy)]
+struct Tap {
+    i0: usize,
+    i1: usize,
+    f: f32,
+}
+
+fn tap(c: f64, n: usize) -> Tap {
+    let c = c.clamp(0.0, (n - 1) as f64);
+    let i0 = c.floor() as usize;
+    Tap { i0, i1: (i0 + 1).min(n - 1), f: (c - i0 as f64) as f32 }
 }
 
 /// The image window a crop covers, in whole pixels, clamped to the image.
@@ -191,11 +194,16 @@ fn resample(at: impl Fn(usize, usize) -> Option<f32>, w: u32, h: u32, crop: &Cro
         win.extend((x0..=x1).map(|x| at(x, y)));
     }
     let norm = normalise(&win, near_high);
+    // The sample position of output (u, v) is separable: x depends on u only, y on v only.
+    let xs: Vec<Tap> = (0..INPUT_SIZE).map(|u| tap(crop.to_image(u as f64, 0.0).0 - x0 as f64, ww)).collect();
+    let ys: Vec<Tap> = (0..INPUT_SIZE).map(|v| tap(crop.to_image(0.0, v as f64).1 - y0 as f64, wh)).collect();
     let mut out = Vec::with_capacity(INPUT_SIZE * INPUT_SIZE);
-    for v in 0..INPUT_SIZE {
-        for u in 0..INPUT_SIZE {
-            let (x, y) = crop.to_image(u as f64, v as f64);
-            out.push(bilinear(&norm, ww, wh, x - x0 as f64, y - y0 as f64).round().clamp(0.0, 255.0));
+    for ty in &ys {
+        let (r0, r1) = (&norm[ty.i0 * ww..(ty.i0 + 1) * ww], &norm[ty.i1 * ww..(ty.i1 + 1) * ww]);
+        for tx in &xs {
+            let top = r0[tx.i0] * (1.0 - tx.f) + r0[tx.i1] * tx.f;
+            let bottom = r1[tx.i0] * (1.0 - tx.f) + r1[tx.i1] * tx.f;
+            out.push((top * (1.0 - ty.f) + bottom * ty.f).round().clamp(0.0, 255.0));
         }
     }
     out

@@ -185,7 +185,8 @@ async fn bad_inference_input_names_the_field() {
         p.extend(extra.iter().cloned());
         p
     };
-    let cases: Vec<(Vec<(&str, Vec<u8>)>, &str)> = vec![
+    type Parts = Vec<(&'static str, Vec<u8>)>;
+    let cases: Vec<(Parts, &str)> = vec![
         (with(&[("poses", good_poses.clone())], &["depth"]), "depth"),
         (with(&[("poses", good_poses.clone())], &["ir"]), "ir"),
         (with(&[("poses", good_poses.clone())], &["ir"]).into_iter().chain([("ir", vec![1, 2, 3])]).collect(), "ir"),

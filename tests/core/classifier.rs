@@ -32,7 +32,11 @@ fn random_patch(rng: &mut Rng, channels: usize) -> Vec<Vec<f32>> {
 }
 
 fn random_poses(rng: &mut Rng, n: usize) -> Vec<(f32, f32, f32)> {
-    (0..n).map(|_| (rng.range(0.0, 223.0) as f32, rng.range(0.0, 223.0) as f32, rng.range(0.0, 3.14) as f32)).collect()
+    (0..n)
+        .map(|_| {
+            (rng.range(0.0, 223.0) as f32, rng.range(0.0, 223.0) as f32, rng.range(0.0, std::f64::consts::PI) as f32)
+        })
+        .collect()
 }
 
 #[test]
@@ -67,8 +71,9 @@ fn image_poses_score_as_their_spec_patch_does() {
     let frame = Frame { depth: &scene.depth, ir: Some(&scene.ir), fx: scene.fx, gripper: Gripper::default() };
     let m = model("grasp-ir-depth");
     let mut rng = Rng::new(3);
-    let mut poses: Vec<GraspPose> =
-        (0..40).map(|_| GraspPose::new(rng.range(0.0, 319.0), rng.range(0.0, 239.0), rng.range(0.0, 3.14))).collect();
+    let mut poses: Vec<GraspPose> = (0..40)
+        .map(|_| GraspPose::new(rng.range(0.0, 319.0), rng.range(0.0, 239.0), rng.range(0.0, std::f64::consts::PI)))
+        .collect();
     // Several angles at one centre share a patch.
     poses.extend((0..6).map(|k| GraspPose::new(160.0, 120.0, k as f64 * 0.5)));
     let scores = classify(&m, &frame, &poses).unwrap();

@@ -1,0 +1,50 @@
+//! Inference through tract on the shipped models, on a synthetic 640×480 bin scene.
+//!
+//! - `multigrasp/640x480`: SPEC §8 in full, 165 patches × 900 poses plus 36 re-evaluated angles
+//!   per patch with positives (issue target: ≤ 300 ms p50 on the 2-core development machine).
+//! - `classify/900-poses-one-patch`: one patch cut from the image (SPEC §5) and 900 poses scored
+//!   on it, the trunk once (target: ≤ 5 ms).
+//! - `parts/*`: the pieces — patch extraction, trunk, head over 900 poses.
+//!
+//! Run: `cargo bench --bench inference`.
+
+use std::path::Path;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use grasplab::classifier::{Frame, Model};
+use grasplab::gripper::Gripper;
+use grasplab::multigrasp::{self, Params, grid_poses};
+use grasplab::synth::{SynthParams, render};
+
+fn bench(c: &mut Criterion) {
+    let scene = render(2017, &SynthParams::default());
+    let frame = Frame { depth: &scene.depth, ir: Some(&scene.ir), fx: scene.fx, gripper: Gripper::default() };
+    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
+    let grid = grid_poses();
+    for name in ["grasp-ir-depth", "grasp-depth"] {
+        let model = Model::load(&models.join(format!("{name}.onnx"))).expect("shipped model");
+        let mut g = c.benchmark_group(name);
+        g.sample_size(20);
+        g.bench_function("multigrasp/640x480", |b| {
+            b.iter(|| multigrasp::run(&model, &frame, &Params::default()).expect("multigrasp"))
+        });
+        let crop = frame.crop_at(320.0, 240.0).expect("depth");
+        g.bench_function("classify/900-poses-one-patch", |b| {
+            b.iter(|| {
+                let f = model.features_for(&frame, &crop).expect("trunk");
+                model.score_features(&f, &grid).expect("head")
+            })
+        });
+        g.bench_function("parts/extract-patch", |b| b.iter(|| model.channels_for(&frame, &crop).expect("patch")));
+        let channels = model.channels_for(&frame, &crop).expect("patch");
+        let refs: Vec<&[f32]> = channels.iter().map(Vec::as_slice).collect();
+        g.bench_function("parts/trunk", |b| b.iter(|| model.features(&refs).expect("trunk")));
+        let features = model.features(&refs).expect("trunk");
+        g.bench_function("parts/head-900", |b| b.iter(|| model.score_features(&features, &grid).expect("head")));
+        g.bench_function("parts/unsplit-900", |b| b.iter(|| model.score_unsplit(&refs, &grid).expect("unsplit")));
+        g.finish();
+    }
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
