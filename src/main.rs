@@ -36,6 +36,8 @@ enum Command {
     Classify(ClassifyArgs),
     /// Find grasps all over an image pair (SPEC §8; what `POST /multigrasp` does).
     Multigrasp(MultigraspArgs),
+    /// Copy a store with SQLite's online backup (safe while the server runs).
+    Backup(BackupArgs),
     /// Run an ONNX model through tract on numpy inputs (patches [P, C, 224, 224], poses [P, N, 3]).
     ScoreNpy(ScoreNpyArgs),
 }
@@ -130,6 +132,17 @@ struct EvalArgs {
 }
 
 #[derive(Args)]
+struct BackupArgs {
+    /// Data folder of the store.
+    #[arg(long, env = "GRASPLAB_DATA", default_value = "./grasplab-data")]
+    data: PathBuf,
+    /// The backup file to write (must not exist). Restore: stop the server, copy it to
+    /// DATA/grasplab.sqlite (removing any grasplab.sqlite-wal and -shm beside it), start.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Args)]
 struct ScoreNpyArgs {
     /// The .onnx file (its card beside it).
     #[arg(long)]
@@ -212,6 +225,19 @@ struct ServeArgs {
     /// Most poses in one classify request.
     #[arg(long, default_value_t = 10_000)]
     max_poses: usize,
+    /// API tokens: a TOML file of `[[token]]` tables with `name`, `secret` and `scopes`
+    /// (`infer`, `annotate`, `admin`). Without it only a loopback address may be served.
+    #[arg(long, env = "GRASPLAB_TOKENS")]
+    tokens: Option<PathBuf>,
+    /// Seconds a request may take before it is answered 503.
+    #[arg(long, default_value_t = 60)]
+    request_timeout_s: u64,
+    /// Seconds in-flight requests get to finish after SIGTERM.
+    #[arg(long, default_value_t = 30)]
+    drain_timeout_s: u64,
+    /// Log lines as `text` or `json`.
+    #[arg(long, default_value = "text", value_parser = ["text", "json"])]
+    log_format: String,
 }
 
 #[derive(Args)]
@@ -340,11 +366,18 @@ fn run_gt(a: GtArgs) -> Result<(), String> {
 }
 
 fn run_serve(a: ServeArgs) -> Result<(), String> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info,tower_http=info".into()),
-        )
-        .init();
+    // Logs go to stderr; stdout carries only the "serving" line, for scripts.
+    let filter =
+        tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info,tower_http=info".into());
+    if a.log_format == "json" {
+        tracing_subscriber::fmt().json().with_env_filter(filter).with_writer(std::io::stderr).init();
+    } else {
+        tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+    }
+    let tokens = match &a.tokens {
+        Some(p) => web::auth::read_tokens(p).map_err(|e| e.to_string())?,
+        None => Vec::new(),
+    };
     let config = web::Config {
         bind: a.bind,
         data: a.data,
@@ -355,7 +388,11 @@ fn run_serve(a: ServeArgs) -> Result<(), String> {
         workers: a.workers,
         queue: a.queue,
         max_poses: a.max_poses,
+        tokens,
+        request_timeout: std::time::Duration::from_secs(a.request_timeout_s),
+        drain_timeout: std::time::Duration::from_secs(a.drain_timeout_s),
     };
+    config.check_access()?;
     tracing::info!(?config, "starting");
     let rt = tokio::runtime::Runtime::new().map_err(|e| e.to_string())?;
     rt.block_on(async move {
@@ -619,6 +656,17 @@ fn main() -> ExitCode {
         Command::Eval(a) => run_eval(a),
         Command::Classify(a) => run_classify(a),
         Command::Multigrasp(a) => run_multigrasp(a),
+        Command::Backup(a) => {
+            let started = Instant::now();
+            grasplab::store::backup(&a.data, &a.out).map_err(|e| e.to_string()).map(|()| {
+                println!(
+                    "backed up {} to {} ({:.1} s)",
+                    a.data.display(),
+                    a.out.display(),
+                    started.elapsed().as_secs_f64()
+                )
+            })
+        }
         Command::ScoreNpy(a) => run_score_npy(a),
     };
     match result {

@@ -162,6 +162,32 @@ pub struct Store {
     path: PathBuf,
 }
 
+/// Copies the store of data folder `data` to the file `out` with SQLite's online backup: safe
+/// while a server writes to it (the copy is one consistent snapshot). `out` must not exist.
+/// Restore by stopping the server and putting the file in place as `DATA/grasplab.sqlite`.
+pub fn backup(data: &Path, out: &Path) -> Result<()> {
+    let src = data.join("grasplab.sqlite");
+    if !src.exists() {
+        return Err(StoreError::Io {
+            path: src,
+            source: std::io::Error::new(std::io::ErrorKind::NotFound, "no grasplab.sqlite in the data folder"),
+        });
+    }
+    if out.exists() {
+        return Err(StoreError::Io {
+            path: out.into(),
+            source: std::io::Error::new(
+                std::io::ErrorKind::AlreadyExists,
+                "the backup file exists; refusing to overwrite",
+            ),
+        });
+    }
+    let conn = Connection::open_with_flags(&src, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)?;
+    conn.busy_timeout(std::time::Duration::from_secs(5))?;
+    conn.backup(rusqlite::MAIN_DB, out, None::<fn(rusqlite::backup::Progress)>)?;
+    Ok(())
+}
+
 impl Store {
     /// Opens (creating if needed) `DATA/grasplab.sqlite` and applies pending migrations.
     pub fn open_dir(data: &Path) -> Result<Self> {
@@ -179,6 +205,14 @@ impl Store {
         conn.busy_timeout(std::time::Duration::from_secs(5))?;
         migrate(&mut conn)?;
         Ok(Self { conn: Mutex::new(conn), path: path.into() })
+    }
+
+    /// Runs `PRAGMA integrity_check`; `Ok(())` when SQLite answers `ok`, else its findings.
+    pub fn integrity_check(&self) -> Result<std::result::Result<(), String>> {
+        let conn = self.conn();
+        let mut stmt = conn.prepare("PRAGMA integrity_check")?;
+        let rows: Vec<String> = stmt.query_map([], |r| r.get(0))?.collect::<rusqlite::Result<_>>()?;
+        Ok(if rows == ["ok"] { Ok(()) } else { Err(rows.join("; ")) })
     }
 
     /// The database file.

@@ -2,9 +2,11 @@
 //!
 //! Handlers stay thin: they parse, call the library on the blocking pool, and map errors.
 
+pub mod auth;
 mod error;
 mod inference;
 mod labels;
+pub mod metrics;
 mod pages;
 mod queue;
 mod scenes;
@@ -52,6 +54,26 @@ pub struct Config {
     pub queue: usize,
     /// Most poses in one classify request (default 10 000).
     pub max_poses: usize,
+    /// API tokens; none leaves the server open, which only a loopback address allows.
+    pub tokens: Vec<auth::Token>,
+    /// Longest a request may take before it is answered 503 (default 60 s).
+    pub request_timeout: std::time::Duration,
+    /// After SIGTERM, how long in-flight requests may take to finish (default 30 s).
+    pub drain_timeout: std::time::Duration,
+}
+
+impl Config {
+    /// Refuses an open server (no tokens) on anything but a loopback address.
+    pub fn check_access(&self) -> Result<(), String> {
+        if self.tokens.is_empty() && !self.bind.ip().is_loopback() {
+            return Err(format!(
+                "refusing to serve on {} without API tokens: give --tokens FILE (or GRASPLAB_TOKENS), \
+                 or bind to a loopback address such as 127.0.0.1",
+                self.bind
+            ));
+        }
+        Ok(())
+    }
 }
 
 impl Default for Config {
@@ -66,6 +88,9 @@ impl Default for Config {
             workers: 2,
             queue: 16,
             max_poses: 10_000,
+            tokens: Vec::new(),
+            request_timeout: std::time::Duration::from_secs(60),
+            drain_timeout: std::time::Duration::from_secs(30),
         }
     }
 }
@@ -86,6 +111,8 @@ struct Inner {
     /// Set once the models folder has been loaded (successfully or not, model by model).
     models_loaded: AtomicBool,
     queue: WorkQueue,
+    access: auth::Access,
+    metrics: metrics::Metrics,
 }
 
 impl AppState {
@@ -93,6 +120,7 @@ impl AppState {
     pub fn open(config: Config) -> Result<Self, crate::store::StoreError> {
         let store = Arc::new(Store::open_dir(&config.data)?);
         let queue = WorkQueue::new(config.workers, config.queue);
+        let access = auth::Access::new(config.tokens.clone());
         let state = AppState {
             inner: Arc::new(Inner {
                 store,
@@ -101,6 +129,8 @@ impl AppState {
                 models: RwLock::new(Arc::new(Registry::default())),
                 models_loaded: AtomicBool::new(false),
                 queue,
+                access,
+                metrics: metrics::Metrics::new(),
             }),
         };
         Ok(state)
@@ -109,6 +139,16 @@ impl AppState {
     /// The store.
     pub fn store(&self) -> &Arc<Store> {
         &self.inner.store
+    }
+
+    /// The metrics.
+    pub fn metrics(&self) -> &metrics::Metrics {
+        &self.inner.metrics
+    }
+
+    /// Tokens and sessions.
+    pub fn access(&self) -> &auth::Access {
+        &self.inner.access
     }
 
     /// The configuration.
@@ -157,7 +197,21 @@ impl AppState {
         T: Send + 'static,
         F: FnOnce() -> T + Send + 'static,
     {
-        self.inner.queue.run(job).await
+        let inner = self.inner.clone();
+        let result = self
+            .inner
+            .queue
+            .run(move || {
+                let started = std::time::Instant::now();
+                let out = job();
+                inner.metrics.observe_inference(started.elapsed());
+                out
+            })
+            .await;
+        if result.as_ref().is_err_and(|e| e.retry_after.is_some()) {
+            self.inner.metrics.count_rejected();
+        }
+        result
     }
 
     /// Inference jobs admitted and not finished.
@@ -169,11 +223,13 @@ impl AppState {
     pub fn queue_ground_truth(&self, id: i64) {
         let store = self.inner.store.clone();
         let permits = self.inner.gt_permits.clone();
+        let inner = self.inner.clone();
         tokio::spawn(async move {
             let Ok(_permit) = permits.acquire_owned().await else { return };
             let started = std::time::Instant::now();
             match tokio::task::spawn_blocking(move || crate::ingest::run_ground_truth(&store, id)).await {
                 Ok(Ok(())) => {
+                    inner.metrics.observe_ground_truth(started.elapsed());
                     tracing::info!(scene = id, ms = started.elapsed().as_millis() as u64, "ground truth ready")
                 }
                 Ok(Err(e)) => tracing::warn!(scene = id, error = %e, "ground truth not stored"),
@@ -222,6 +278,8 @@ pub fn router(state: AppState) -> Router {
         .route("/static/{file}", get(pages::asset))
         .route("/healthz", get(|| async { "ok" }))
         .route("/readyz", get(readyz))
+        .route("/api/session", post(auth::sign_in))
+        .route("/metrics", get(metrics::render))
         .route("/api/scenes", get(scenes::list).post(scenes::upload))
         .route("/api/scenes/{id}", get(scenes::show).delete(scenes::delete))
         .route("/api/scenes/{id}/status", put(scenes::set_status))
@@ -235,6 +293,8 @@ pub fn router(state: AppState) -> Router {
         .route("/classify", post(inference::classify))
         .route("/multigrasp", post(inference::multigrasp))
         .fallback(|| async { AppError::not_found("no such route") })
+        .layer(axum::middleware::from_fn_with_state(state.clone(), auth::require))
+        .layer(axum::middleware::from_fn_with_state(state.clone(), metrics::track))
         .layer(DefaultBodyLimit::max(max_body))
         .layer(tower_http::trace::TraceLayer::new_for_http())
         .with_state(state)
@@ -280,7 +340,29 @@ pub async fn serve(
     if let Err(e) = state.seed_demo_if_empty().await {
         tracing::warn!(detail = %e.detail, "could not seed demo scenes");
     }
-    axum::serve(listener, router(state)).with_graceful_shutdown(shutdown).await
+    // Graceful: stop accepting, let in-flight requests finish — but not for longer than the
+    // drain timeout, so a stuck client cannot keep a SIGTERMed server alive.
+    let drain = state.config().drain_timeout;
+    let (fired_tx, fired_rx) = tokio::sync::oneshot::channel::<()>();
+    let shutdown = async move {
+        shutdown.await;
+        let _ = fired_tx.send(());
+    };
+    let server =
+        std::future::IntoFuture::into_future(axum::serve(listener, router(state)).with_graceful_shutdown(shutdown));
+    let deadline = async move {
+        match fired_rx.await {
+            Ok(()) => tokio::time::sleep(drain).await,
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    tokio::select! {
+        r = server => r,
+        _ = deadline => {
+            tracing::warn!(seconds = drain.as_secs(), "drain timeout: exiting with requests still in flight");
+            Ok(())
+        }
+    }
 }
 
 /// Resolves on Ctrl-C or SIGTERM.

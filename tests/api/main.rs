@@ -1,5 +1,6 @@
 //! HTTP integration tests: the real router over real SQLite files in temp dirs.
 
+mod access;
 mod fixtures;
 mod inference;
 mod labels;

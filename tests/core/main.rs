@@ -3,5 +3,6 @@
 
 mod classifier;
 mod cli;
+mod crash;
 mod ground_truth;
 mod scenes;
