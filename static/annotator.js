@@ -2,13 +2,15 @@
  * grasplab annotator: the page around the editor (./editor.js).
  *
  * Pieces, top to bottom: the JSON API client; the scene tree; the saver (versioned PUT, autosave, conflicts);
- * the info panel; per-view brightness/contrast; scene loading (images, labels, ground-truth polling); the
- * commands behind buttons and keys; and `window.grasplab`, the hooks browser tests drive.
+ * the info panel; the model's live score of the selected label; per-view brightness/contrast; scene loading
+ * (images, labels, ground-truth polling); the models and "predict" (grasp proposals drawn over the views,
+ * clicked into labels); the commands behind buttons and keys; and `window.grasplab`, the hooks browser tests
+ * drive.
  *
  * One `GraspCanvas` holds the labels and the viewport; the four `<canvas data-view>` elements are views of it,
  * so whatever happens on one shows on all four as it happens.
  */
-import { GraspCanvas, GraspRect, History, MIN_SIZE, graspAxis, toImage } from './editor.js';
+import { GraspCanvas, GraspRect, History, MIN_SIZE, graspAxis, proposalRect, toImage } from './editor.js';
 
 /** Autosave this long after the last modification. */
 const AUTOSAVE_MS = 1500;
@@ -18,6 +20,12 @@ const RETRY_MS = 5000;
 const GT_POLL_MS = 1000;
 /** Size of a label made by the add buttons, image px. */
 const NEW_LABEL = { w: 60, h: 30 };
+/** Score the selected label this long after it last changed (a burst of nudges costs one request). */
+const SCORE_DEBOUNCE_MS = 150;
+/** An error in place of the live score stays this long. */
+const SCORE_ERROR_MS = 4000;
+/** While the server's models are still loading, ask for the list again after this long (unless told). */
+const MODELS_RETRY_MS = 2000;
 
 /** The four views, in page order. `channel` is the SCENE.channels entry the image needs (none for gt). */
 const VIEWS = [
@@ -36,12 +44,16 @@ const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
 // API client
 // ---------------------------------------------------------------------------------------------------------------
 
-/** A failed request: `status` (0 for a network failure) and the problem+json body (`title`, `detail`, …). */
+/**
+ * A failed request: `status` (0 for a network failure), the problem+json body (`title`, `detail`, …) and
+ * `retryAfter`, the seconds of a 503's `Retry-After` header (null without one).
+ */
 class ApiError extends Error {
-  constructor(status, problem) {
+  constructor(status, problem, retryAfter = null) {
     super(problem.detail || problem.title || `HTTP ${status}`);
     this.status = status;
     this.problem = problem;
+    this.retryAfter = retryAfter;
   }
 }
 
@@ -72,7 +84,12 @@ async function api(method, path, body) {
   }
   if (!res.ok) {
     const problem = data && typeof data === 'object' ? data : { title: res.statusText, detail: text.slice(0, 200) };
-    throw new ApiError(res.status, { ...problem, detail: problem.detail || problem.title || `HTTP ${res.status}` });
+    const retry = Number.parseInt(res.headers.get('Retry-After') ?? '', 10);
+    throw new ApiError(
+      res.status,
+      { ...problem, detail: problem.detail || problem.title || `HTTP ${res.status}` },
+      Number.isFinite(retry) ? retry : null,
+    );
   }
   return data;
 }
@@ -416,6 +433,84 @@ class InfoPanel {
 }
 
 // ---------------------------------------------------------------------------------------------------------------
+// Live score: what the model thinks of the selected label's grasp (its centre, its grasp orientation)
+// ---------------------------------------------------------------------------------------------------------------
+
+/**
+ * Scores the selected label on the server a moment after it is selected or edited, into `#info-score`. Only the
+ * newest request counts: each change bumps a token, and an answer for an older token (an earlier edit, another
+ * label, another scene or model) is dropped. Failures show briefly in place of the score; nothing throws.
+ */
+class LiveScore {
+  /**
+   * @param {HTMLElement} el
+   * @param {GraspCanvas} canvas
+   */
+  constructor(el, canvas) {
+    this.el = el;
+    this.canvas = canvas;
+    this.token = 0;
+    this.timer = 0;
+    this.errorTimer = 0;
+  }
+
+  /** The selection changed or was edited: forget what is shown and score it again shortly. */
+  schedule() {
+    const token = this.#bump();
+    if (!this.canvas.selected || !scene) {
+      this.#show('', '');
+      return;
+    }
+    this.#show('model: …', 'pending');
+    this.timer = setTimeout(() => this.#score(token), SCORE_DEBOUNCE_MS);
+  }
+
+  /** The selection is being dragged: what is shown no longer holds, and an answer in flight is stale. */
+  invalidate() {
+    this.#bump();
+    if (this.canvas.selected) this.#show('model: …', 'pending');
+  }
+
+  #bump() {
+    clearTimeout(this.timer);
+    clearTimeout(this.errorTimer);
+    return ++this.token;
+  }
+
+  #show(text, state) {
+    this.el.textContent = text;
+    this.el.dataset.state = state;
+  }
+
+  async #score(token) {
+    const rect = this.canvas.selected;
+    const sceneId = scene?.id;
+    const model = effectiveModel();
+    if (!rect || sceneId === undefined) return;
+    if (!model) {
+      this.#show(models.loaded ? 'model: none fits this scene' : 'model: not loaded yet', 'error');
+      return;
+    }
+    const pose = { x: rect.cx, y: rect.cy, theta: graspAxis(rect).theta };
+    try {
+      const data = await api('POST', `/api/scenes/${sceneId}/classify`, { poses: [pose], model });
+      if (token !== this.token) return;
+      const score = data?.scores?.[0]?.score;
+      if (!Number.isFinite(score)) throw new ApiError(200, { detail: 'no score in the answer' });
+      this.#show(`model: ${score.toFixed(2)} (${data.model ?? model})`, 'ok');
+      const deg = ((pose.theta * 180) / Math.PI).toFixed(1);
+      this.el.title = `${data.model ?? model} at x ${pose.x.toFixed(1)}, y ${pose.y.toFixed(1)}, θ ${deg}°`;
+    } catch (err) {
+      if (token !== this.token) return;
+      const why = err.status === 503 ? 'server busy, try again' : err.message || 'failed';
+      this.#show(`model: ${why}`, 'error');
+      this.el.title = err.message ?? '';
+      this.errorTimer = setTimeout(() => token === this.token && this.#show('', ''), SCORE_ERROR_MS);
+    }
+  }
+}
+
+// ---------------------------------------------------------------------------------------------------------------
 // Per-view brightness and contrast (remembered across scenes and reloads)
 // ---------------------------------------------------------------------------------------------------------------
 
@@ -485,9 +580,16 @@ let loadToken = 0;
 let sceneRequested = false;
 /** The view the pointer was last over: "the current view" for new labels. */
 let lastView = null;
+/** The server's loaded models `{name, channels}` and its default; `loaded` once the list has come. */
+const models = { loaded: false, default: null, list: [] };
+/** The model picked in the toolbar, or null for the server's default. */
+let modelChoice = null;
+/** True while a multigrasp request is in flight (one at a time). */
+let predicting = false;
 
 const tree = new SceneTree($('#tree'), (id) => selectScene(id).catch(() => {}));
 const info = new InfoPanel($('#info'), canvas);
+const liveScore = new LiveScore($('#info-score'), canvas);
 const saver = new Saver({
   labels: () => canvas.objects.map((o) => o.toLabel()),
   onChange: refresh,
@@ -544,6 +646,10 @@ function refresh() {
     button(action).disabled = !hasScene;
   }
   button('remove').disabled = !canvas.selected;
+  button('predict').disabled = !hasScene || predicting || !effectiveModel();
+  button('predict').setAttribute('aria-busy', String(predicting)); // same text: the toolbar must not reflow
+  button('accept-proposals').disabled = !hasScene || !canvas.proposals.length;
+  button('clear-proposals').disabled = !canvas.proposals.length;
   button('undo').disabled = !undoStack.canUndo;
   button('redo').disabled = !undoStack.canRedo;
   button('mark-done').setAttribute('aria-pressed', String(scene?.status === 'done'));
@@ -621,6 +727,7 @@ async function selectScene(id) {
     return false;
   }
   const token = ++loadToken;
+  showProposals([]); // they belong to the scene we are leaving
   say('Loading scene…');
   let meta;
   let labels;
@@ -633,6 +740,7 @@ async function selectScene(id) {
   if (token !== loadToken) return false;
 
   scene = meta;
+  syncModels(); // before the labels: their live score uses this scene's model
   canvas.setImageSize(meta.width, meta.height);
   showLabels(labels);
   fitViews();
@@ -709,6 +817,149 @@ async function pollGroundTruth(id, token) {
       return;
     }
   }
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Models and "predict": multigrasp proposals over the views, turned into labels by a click
+// ---------------------------------------------------------------------------------------------------------------
+
+/** The channels a scene has (older servers did not say: assume all). */
+const sceneChannels = (s) => s?.channels ?? ['depth', 'ir', 'rgb'];
+
+/** Whether `model` reads only channels the scene has (no IR image → no IR model). */
+const modelFits = (model, s) => (model.channels ?? ['ir', 'depth']).every((c) => sceneChannels(s).includes(c));
+
+/**
+ * The model to use on the selected scene: the one picked in the toolbar (the server's default until then), or,
+ * when the scene lacks a channel it reads (no IR image), the first loaded model that fits it.
+ * @returns {string|null}
+ */
+function effectiveModel() {
+  const wanted = models.list.find((m) => m.name === (modelChoice ?? models.default)) ?? models.list[0];
+  if (!wanted) return null;
+  if (!scene || modelFits(wanted, scene)) return wanted.name;
+  return models.list.find((m) => modelFits(m, scene))?.name ?? null;
+}
+
+/** Fills the model selector from `GET /api/models` (loaded models only); retries while they are loading. */
+async function loadModels() {
+  const select = $('#model');
+  try {
+    const data = await api('GET', '/api/models');
+    models.list = (data.models ?? []).filter((m) => m.loaded).map((m) => ({ name: m.name, channels: m.channels }));
+    models.default = data.default ?? null;
+    models.loaded = true;
+    const failed = (data.models ?? []).filter((m) => !m.loaded);
+    select.replaceChildren(
+      ...models.list.map((m) => {
+        const option = document.createElement('option');
+        option.value = m.name;
+        option.textContent = m.name;
+        option.title = `reads ${(m.channels ?? []).join(' + ')}`;
+        return option;
+      }),
+    );
+    if (!models.list.length) {
+      const option = document.createElement('option');
+      option.textContent = 'no models';
+      select.append(option);
+    }
+    select.title = failed.length
+      ? `Not loaded: ${failed.map((m) => `${m.name} (${m.error})`).join('; ')}`
+      : 'Model for Predict and the live score';
+    syncModels();
+    liveScore.schedule();
+  } catch (err) {
+    if (err.status === 503 || err.status === 0) {
+      setTimeout(loadModels, err.retryAfter ? err.retryAfter * 1000 : MODELS_RETRY_MS);
+      return;
+    }
+    select.replaceChildren(new Option('no models'));
+    say(`Cannot list the models: ${err.message}`, 'error');
+  }
+  refresh();
+}
+
+/** Shows the model in use for the selected scene, and greys out the models it cannot feed. */
+function syncModels() {
+  const select = $('#model');
+  for (const option of select.options) {
+    const m = models.list.find((x) => x.name === option.value);
+    option.disabled = !!m && !!scene && !modelFits(m, scene);
+  }
+  const name = effectiveModel();
+  if (name) select.value = name;
+  select.disabled = !models.list.length;
+}
+
+/** The toolbar's model selector changed: remember the choice and score the selection with it. */
+function pickModel(name) {
+  modelChoice = name;
+  syncModels();
+  liveScore.schedule();
+  refresh();
+}
+
+/** Shows `grasps` (from multigrasp) as the proposal overlay, and its count on the page. */
+function showProposals(grasps) {
+  canvas.setProposals(grasps);
+  const n = canvas.proposals.length;
+  $('#views').dataset.proposals = String(n);
+  $('#proposal-count').textContent = n ? `${n} proposal${n === 1 ? '' : 's'}` : '';
+  refresh();
+}
+
+/** Runs multigrasp on the selected scene with the selected model and draws what it finds. */
+async function predict() {
+  if (!scene || predicting) return;
+  const model = effectiveModel();
+  if (!model) {
+    say(models.loaded ? 'No loaded model fits this scene.' : 'The models are still loading; try again soon.', 'warn');
+    return;
+  }
+  const token = loadToken;
+  const id = scene.id;
+  predicting = true;
+  refresh();
+  say(`Predicting grasps with ${model}…`);
+  const started = performance.now();
+  try {
+    const data = await api('POST', `/api/scenes/${id}/multigrasp`, { model });
+    if (token !== loadToken) return; // another scene meanwhile: its views are not these grasps'
+    const grasps = (data.grasps ?? []).filter((g) => [g.x, g.y, g.theta, g.width_px].every(Number.isFinite));
+    showProposals(grasps);
+    const ms = Math.round(data.timings_ms?.total ?? performance.now() - started);
+    const n = grasps.length;
+    const hint = n ? ' — click one (or “Accept all”) to label it' : '';
+    say(`${n} grasp${n === 1 ? '' : 's'} in ${ms} ms (${data.model ?? model})${hint}.`, n ? 'ok' : 'info');
+  } catch (err) {
+    if (token !== loadToken) return;
+    if (err.status === 503) {
+      const wait = err.retryAfter ? ` in ${err.retryAfter} s` : ' in a moment';
+      say(`The server is busy (${err.message}): press Predict again${wait}.`, 'warn');
+    } else {
+      say(`Cannot predict: ${err.message}`, 'error');
+    }
+  } finally {
+    predicting = false;
+    refresh();
+  }
+}
+
+/** Turns proposals into positive labels, each through `canvas.add` like a drawn label (undo, autosave). */
+function acceptProposals(indices) {
+  if (!scene) return;
+  const picked = indices.map((i) => canvas.proposals[i]).filter(Boolean);
+  if (!picked.length) return;
+  const rest = canvas.proposals.filter((p) => !picked.includes(p));
+  showProposals(rest); // first, so that the new labels are not hidden under their own proposal
+  picked.forEach((g, k) => {
+    // one object:added (→ one undo step) per label; the last one ends up selected
+    canvas.add(new GraspRect({ ...proposalRect(g), kind: 'positive' }), { select: k === picked.length - 1 });
+  });
+  const n = picked.length;
+  const score = Number.isFinite(picked[0].score) ? ` (score ${picked[0].score.toFixed(2)})` : '';
+  say(n === 1 ? `Accepted a proposal${score} as a positive label.` : `Accepted ${n} proposals as positives.`, 'ok');
 }
 
 // ---------------------------------------------------------------------------------------------------------------
@@ -815,6 +1066,12 @@ const commands = {
     }
   },
   fit: fitViews,
+  predict,
+  'accept-proposals': () => acceptProposals(canvas.proposals.map((_, i) => i)),
+  'clear-proposals': () => {
+    showProposals([]);
+    say('Proposals cleared.');
+  },
   help: () => toggleHelp(),
   'close-help': () => toggleHelp(false),
 };
@@ -867,7 +1124,16 @@ function onKeyDown(e) {
     nudge(arrows[key][0] * step, arrows[key][1] * step);
     return;
   }
-  const keys = { 1: 'add-positive', 2: 'add-negative', Delete: 'remove', Backspace: 'remove', '?': 'help', 0: 'fit', f: 'fit' };
+  const keys = {
+    1: 'add-positive',
+    2: 'add-negative',
+    Delete: 'remove',
+    Backspace: 'remove',
+    '?': 'help',
+    0: 'fit',
+    f: 'fit',
+    p: 'predict',
+  };
   if (key in keys) {
     e.preventDefault();
     run(keys[key]);
@@ -905,6 +1171,18 @@ function setupViews() {
     });
   }
   for (const name of ['object:modified', 'object:added', 'object:removed']) canvas.on(name, commit);
+  // The live score follows the selection and every finished edit of it; a drag in progress makes it stale.
+  for (const name of ['selection:created', 'selection:updated', 'selection:cleared']) {
+    canvas.on(name, () => liveScore.schedule());
+  }
+  canvas.on('object:modified', ({ target }) => target === canvas.selected && liveScore.schedule());
+  for (const name of ['object:moving', 'object:scaling', 'object:rotating']) {
+    canvas.on(name, () => liveScore.invalidate());
+  }
+  canvas.on('proposal:picked', ({ index }) => {
+    acceptProposals([index]);
+    refresh();
+  });
 }
 
 function setupPage() {
@@ -917,6 +1195,10 @@ function setupPage() {
   });
   $('#shortcuts').addEventListener('click', (e) => e.target.id === 'shortcuts' && toggleHelp(false));
   document.addEventListener('keydown', onKeyDown);
+  $('#model').addEventListener('change', (e) => {
+    pickModel(e.target.value);
+    e.target.blur(); // give the keys back to the editor
+  });
   window.addEventListener('beforeunload', (e) => {
     if (saver.dirty || saver.inFlight || saver.conflict) {
       e.preventDefault();
@@ -930,6 +1212,7 @@ async function start() {
   setupPage();
   info.show();
   refresh();
+  loadModels(); // not awaited: the models may still be loading on the server
   const folders = await loadTree();
   if (sceneRequested) return;
   const fromUrl = Number(new URLSearchParams(location.hash.slice(1)).get('scene'));
@@ -948,6 +1231,8 @@ window.grasplab = {
   selectScene: (id) => selectScene(id),
   version: () => saver.version,
   selected: () => canvas.selectedIndex,
+  proposals: () => canvas.proposals.map((p) => ({ ...p })),
+  model: () => effectiveModel(),
   viewToClient: (view, x, y) => {
     if (!views[view]) throw new Error(`no view "${view}" (ir, depth, rgb, gt)`);
     return views[view].imageToClient(x, y);

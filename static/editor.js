@@ -192,6 +192,81 @@ export function graspAxis(rect) {
 }
 
 /**
+ * The label rectangle a model's grasp proposal `{x, y, theta, width_px}` stands for, such that `graspAxis` (and
+ * the server's `RotatedRect::grasp_orientation`: perpendicular to the longest edge, SPEC §4) gives back `theta`.
+ * So the long side runs along the jaw axis v = (−sin θ, cos θ): 2·width_px, the gripper's stroke (maximum
+ * opening) at that depth; the short side, along the closing axis u, is width_px, the plate centre distance.
+ * Corner order as Cornell's: v0→v1 (the `w` edge) lies along a plate, in the direction θ − π/2 ∈ [−π/2, π/2), so
+ * that a grasp closing along y gives an axis-aligned rectangle at angle 0.
+ * @param {{x:number, y:number, theta:number, width_px:number}} grasp
+ * @returns {{cx:number, cy:number, w:number, h:number, angle:number, winding:number}}
+ */
+export function proposalRect(grasp) {
+  const d = Number.isFinite(grasp.width_px) ? Math.max(MIN_SIZE, grasp.width_px) : MIN_SIZE;
+  return { cx: grasp.x, cy: grasp.y, w: 2 * d, h: d, angle: normalizeAngle(grasp.theta - Math.PI / 2), winding: 1 };
+}
+
+/**
+ * What the proposal overlay draws, in image px: `axis`, the closing axis through the centre, 2·width_px long
+ * (the plates at maximum opening), and `bars`, one plate at each end of it, width_px long along the jaw axis
+ * (plate width = plate centre distance = 0.02 m for the default gripper).
+ * @param {{x:number, y:number, theta:number, width_px:number}} grasp
+ * @returns {{axis:[[number, number], [number, number]], bars:[[number, number], [number, number]][]}}
+ */
+export function proposalSegments(grasp) {
+  const u = [Math.cos(grasp.theta), Math.sin(grasp.theta)];
+  const v = [-u[1], u[0]];
+  const r = Math.max(0, grasp.width_px || 0);
+  const b = r / 2;
+  const at = (k, j) => [grasp.x + u[0] * k + v[0] * j, grasp.y + u[1] * k + v[1] * j];
+  return {
+    axis: [at(-r, 0), at(r, 0)],
+    bars: [-1, 1].map((k) => [at(k * r, -b), at(k * r, b)]),
+  };
+}
+
+/** Distance from point p to the segment a–b. */
+function segmentDistance(p, a, b) {
+  const dx = b[0] - a[0];
+  const dy = b[1] - a[1];
+  const len2 = dx * dx + dy * dy;
+  const t = len2 ? Math.min(1, Math.max(0, ((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2)) : 0;
+  return Math.hypot(p[0] - a[0] - t * dx, p[1] - a[1] - t * dy);
+}
+
+/** Distance (screen px) from a screen point that still picks a proposal's closing-axis line. */
+export const PROPOSAL_HIT = 5;
+
+/**
+ * The proposal whose closing-axis line passes nearest the screen point, within `tolerance` screen px.
+ * @param {{x:number, y:number, theta:number, width_px:number}[]} proposals
+ * @returns {number} its index, or -1
+ */
+export function hitProposal(proposals, vp, sx, sy, tolerance = PROPOSAL_HIT) {
+  let best = -1;
+  let bestDistance = tolerance;
+  proposals.forEach((g, i) => {
+    const [a, b] = proposalSegments(g).axis.map(([x, y]) => toScreen(vp, x, y));
+    const d = segmentDistance([sx, sy], a, b);
+    if (d < bestDistance || (best < 0 && d <= bestDistance)) {
+      best = i;
+      bestDistance = d;
+    }
+  });
+  return best;
+}
+
+/**
+ * The overlay colour of a model score in [0, 1]: magenta (unlikely) through blue to cyan (likely), hues well
+ * apart from the labels' green and red, so a proposal never reads as a label.
+ * @returns {string} a CSS colour
+ */
+export function scoreColor(score) {
+  const s = Math.min(1, Math.max(0, Number.isFinite(score) ? score : 0));
+  return `hsl(${Math.round(300 - 120 * s)}, 100%, 64%)`;
+}
+
+/**
  * True when the image point lies inside the rectangle, widened by `tolerance` image px on every side.
  */
 export function containsPoint(rect, x, y, tolerance = 0) {
@@ -438,8 +513,11 @@ export class History {
  *  - `object:added`, `object:removed`, `object:modified` (once per finished drag, nudge or `modify`);
  *  - `object:moving`, `object:scaling`, `object:rotating` on every pointer move of a drag;
  *  - `selection:created`, `selection:updated`, `selection:cleared`;
- *  - `viewport:changed`.
+ *  - `viewport:changed`;
+ *  - `proposals:changed` when the model's proposal overlay is replaced, and `proposal:picked` (`index`,
+ *    `proposal`) when one is clicked (a press and release without a drag; a drag from one pans).
  * `setObjects` (loading, undo) replaces the list without add/remove events: it is not a user edit.
+ * Proposals are not objects: they cannot be selected or edited, only drawn, clicked and replaced.
  */
 export class GraspCanvas extends Emitter {
   /** @param {{width?:number, height?:number}} [imageSize] */
@@ -458,6 +536,15 @@ export class GraspCanvas extends Emitter {
     this.drag = null;
     /** False until the user zooms or pans: until then a view resize re-fits the image. */
     this.viewportTouched = false;
+    /** The model's grasp proposals `{x, y, theta, score, width_px}` (image px, radians), drawn over the image. */
+    this.proposals = [];
+  }
+
+  /** Replaces the proposal overlay (an empty list clears it) and redraws. */
+  setProposals(proposals) {
+    this.proposals = [...proposals];
+    this.emit('proposals:changed', { proposals: this.proposals });
+    this.renderAll();
   }
 
   /** Sets the image size the viewport fits and the views draw. */
@@ -572,23 +659,41 @@ export class GraspCanvas extends Emitter {
     return null;
   }
 
+  /**
+   * What a left press at a screen point picks: the selected rectangle (handles, body) first, then a proposal's
+   * line (the overlay is there to be clicked), then the topmost rectangle body.
+   * @returns {{target: GraspRect, hit: object} | {proposal: number} | null}
+   */
+  pick(sx, sy) {
+    const found = this.findTarget(sx, sy);
+    if (found && found.target === this.selected) return found;
+    const proposal = this.proposals.length ? hitProposal(this.proposals, this.viewport, sx, sy) : -1;
+    return proposal >= 0 ? { proposal } : found;
+  }
+
   /** The cursor a pointer at this screen point should show. */
   cursorAt(sx, sy) {
     if (this.drag) return this.drag.mode === 'pan' ? 'grabbing' : cursorFor(this.drag.hit, this.drag.target);
-    const found = this.findTarget(sx, sy);
+    const found = this.pick(sx, sy);
+    if (found?.proposal !== undefined) return 'copy';
     return found ? cursorFor(found.hit, found.target) : 'default';
   }
 
   /**
    * Starts a drag at a screen point. Left button: a handle of the selection resizes/rotates, a body selects
-   * and moves, empty space clears the selection and pans. Middle button always pans.
+   * and moves, a proposal pans unless released without moving (then it is picked), empty space clears the
+   * selection and pans. Middle button always pans.
    * @param {number} sx
    * @param {number} sy
    * @param {{button?:number, view?:string}} [opts]
    */
   pointerDown(sx, sy, { button = 0, view = null } = {}) {
     const base = { startScreen: [sx, sy], startImage: toImage(this.viewport, sx, sy), view, started: false };
-    const found = button === 0 ? this.findTarget(sx, sy) : null;
+    const found = button === 0 ? this.pick(sx, sy) : null;
+    if (found?.proposal !== undefined) {
+      this.drag = { ...base, mode: 'pan', startViewport: { ...this.viewport }, proposal: found.proposal };
+      return;
+    }
     if (!found) {
       if (button === 0) this.setActive(null);
       this.drag = { ...base, mode: 'pan', startViewport: { ...this.viewport } };
@@ -644,11 +749,16 @@ export class GraspCanvas extends Emitter {
     return this.cursorAt(sx, sy);
   }
 
-  /** Ends the drag; emits exactly one `object:modified` when the drag changed its rectangle. */
+  /**
+   * Ends the drag; emits exactly one `object:modified` when the drag changed its rectangle, or
+   * `proposal:picked` when a proposal was pressed and released without a drag.
+   */
   pointerUp() {
     const drag = this.drag;
     if (!drag) return;
     this.drag = null;
+    const proposal = drag.proposal === undefined || drag.started ? undefined : this.proposals[drag.proposal];
+    if (proposal) this.emit('proposal:picked', { index: drag.proposal, proposal, view: drag.view });
     if (drag.changed) {
       const action = { move: 'drag', scale: 'scale', rotate: 'rotate' }[drag.mode];
       this.emit('object:modified', { target: drag.target, action, view: drag.view });
@@ -767,6 +877,7 @@ export class CanvasView {
     ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
     if (!this.image) this.#drawFrame(vp, W, H);
     if (this.placeholder) this.#drawPlaceholder(); // under the labels, which matter more
+    for (const p of owner.proposals) this.#drawProposal(p, vp); // under the labels too: those are the work
     for (const obj of owner.objects) this.#drawRect(obj, vp, obj === owner.selected);
     if (owner.selected) this.#drawHandles(owner.selected, vp);
     if (owner.drag?.mode === 'rotate' && owner.drag.started) this.#drawAngle(owner.drag.target, vp);
@@ -838,6 +949,37 @@ export class CanvasView {
     ctx.beginPath();
     ctx.arc(cx, cy, 2, 0, TAU);
     ctx.fillStyle = stroke;
+    ctx.fill();
+  }
+
+  /** A model proposal: its closing axis at full opening with both plates, coloured by score; a centre dot. */
+  #drawProposal(p, vp) {
+    const ctx = this.ctx;
+    const { axis, bars } = proposalSegments(p);
+    const [a, b] = axis.map(([x, y]) => toScreen(vp, x, y));
+    ctx.beginPath();
+    ctx.moveTo(...a);
+    ctx.lineTo(...b);
+    // Plates keep a few screen px even when zoomed far out, so the ends stay readable.
+    const v = [-Math.sin(p.theta), Math.cos(p.theta)];
+    const half = Math.max(4, ((p.width_px || 0) / 2) * vp.scale);
+    for (const bar of bars) {
+      const [mx, my] = toScreen(vp, (bar[0][0] + bar[1][0]) / 2, (bar[0][1] + bar[1][1]) / 2);
+      ctx.moveTo(mx - v[0] * half, my - v[1] * half);
+      ctx.lineTo(mx + v[0] * half, my + v[1] * half);
+    }
+    ctx.lineCap = 'round';
+    ctx.lineWidth = 4;
+    ctx.strokeStyle = HALO;
+    ctx.stroke();
+    ctx.lineWidth = 2;
+    ctx.strokeStyle = scoreColor(p.score);
+    ctx.stroke();
+    ctx.lineCap = 'butt';
+    const [cx, cy] = toScreen(vp, p.x, p.y);
+    ctx.beginPath();
+    ctx.arc(cx, cy, 2.5, 0, TAU);
+    ctx.fillStyle = scoreColor(p.score);
     ctx.fill();
   }
 

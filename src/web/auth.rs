@@ -168,7 +168,7 @@ impl Access {
 
 /// The scope a route needs; `None` for the open ones (health, the page, its assets, signing in).
 fn required(method: &Method, path: &str) -> Option<Scope> {
-    let open = ["/", "/healthz", "/readyz", "/api/session"];
+    let open = ["/", "/healthz", "/readyz", "/api/session", "/openapi.json"];
     if open.contains(&path) || path.starts_with("/static/") {
         return None;
     }

@@ -7,6 +7,7 @@ mod error;
 mod inference;
 mod labels;
 pub mod metrics;
+pub mod openapi;
 mod pages;
 mod queue;
 mod scenes;
@@ -280,6 +281,7 @@ pub fn router(state: AppState) -> Router {
         .route("/readyz", get(readyz))
         .route("/api/session", post(auth::sign_in))
         .route("/metrics", get(metrics::render))
+        .route("/openapi.json", get(openapi::serve))
         .route("/api/scenes", get(scenes::list).post(scenes::upload))
         .route("/api/scenes/{id}", get(scenes::show).delete(scenes::delete))
         .route("/api/scenes/{id}/status", put(scenes::set_status))

@@ -4,4 +4,5 @@ mod access;
 mod fixtures;
 mod inference;
 mod labels;
+mod openapi;
 mod scenes;

@@ -122,6 +122,18 @@ async fn wait_for(c: &Client, script: &str) {
     panic!("timed out waiting for: {script}");
 }
 
+/// Waits until `script` returns true, for at most `secs` seconds (the debug build's inference is slow).
+async fn wait_secs(c: &Client, script: &str, secs: u64) {
+    let deadline = std::time::Instant::now() + Duration::from_secs(secs);
+    while std::time::Instant::now() < deadline {
+        if js(c, script).await == Value::Bool(true) {
+            return;
+        }
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+    panic!("timed out after {secs} s waiting for: {script}");
+}
+
 async fn labels(c: &Client) -> Vec<Value> {
     js(c, "return window.grasplab.labels()").await.as_array().unwrap().clone()
 }
@@ -349,5 +361,104 @@ async fn annotate_save_reload_and_survive_a_conflict() {
     assert_eq!(labels(&c).await.len(), 2);
     press(&c, &[Key::Control.into(), Key::Shift.into(), 'z']).await;
     assert_eq!(labels(&c).await.len(), 3);
+    c.close().await.unwrap();
+}
+
+#[tokio::test]
+#[ignore = "needs chromium and chromium-driver (run by .ci/run)"]
+async fn predict_then_accept_a_proposal_and_show_its_live_score() {
+    let data = tempfile::tempdir().unwrap();
+    let profile = tempfile::tempdir().unwrap();
+    // The real models folder and the demo scenes, which render in the background after start, as do the models.
+    let state = AppState::open(Config { data: data.path().to_path_buf(), demo: true, ..Config::default() }).unwrap();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let base = format!("http://{}", listener.local_addr().unwrap());
+    let serving = state.clone();
+    tokio::spawn(async move { web::serve(listener, serving, std::future::pending()).await });
+    let (_driver, c) = start_browser(profile.path()).await;
+
+    c.goto(&format!("{base}/")).await.unwrap();
+    wait_secs(&c, "return fetch('/readyz').then((r) => r.status === 200)", 120).await;
+    let demo = "fetch('/api/scenes').then((r) => r.json()).then((d) => d.folders.find((f) => f.name === 'demo'))";
+    wait_secs(&c, &format!("return {demo}.then((f) => !!f && f.scenes.length > 0)"), 120).await;
+    let id = js(&c, &format!("return {demo}.then((f) => f.scenes[0].id)")).await.as_i64().unwrap();
+    c.goto(&format!("{base}/")).await.unwrap(); // the tree as it is now
+    let item = c.wait().for_element(Locator::Css(&format!("[data-scene-id=\"{id}\"]"))).await.unwrap();
+    item.click().await.unwrap();
+    wait_for(&c, &format!("return window.grasplab.scene() !== null && window.grasplab.scene().id === {id}")).await;
+    js(&c, &format!("return window.grasplab.selectScene({id})")).await;
+    // The model list fills in the background; a demo scene has IR, so the default model applies.
+    wait_secs(&c, "return window.grasplab.model() === 'grasp-ir-depth'", 30).await;
+    let n0 = labels(&c).await.len();
+
+    // Predict: the button is disabled while the request is in flight, then the proposals are drawn.
+    let predict = c.find(Locator::Css("[data-action=\"predict\"]")).await.unwrap();
+    assert!(predict.is_enabled().await.unwrap());
+    predict.click().await.unwrap();
+    let busy = js(
+        &c,
+        "return document.querySelector('[data-action=\"predict\"]').disabled
+            || document.getElementById('views').dataset.proposals !== '0'",
+    )
+    .await;
+    assert_eq!(busy, json!(true), "Predict stays disabled while it runs");
+    wait_secs(&c, "return !document.querySelector('[data-action=\"predict\"]').disabled", 60).await;
+    let status = js(&c, "return document.getElementById('status-text').textContent").await;
+    let status = status.as_str().unwrap().to_string();
+    let proposals = js(&c, "return window.grasplab.proposals()").await.as_array().unwrap().clone();
+    assert!(!proposals.is_empty(), "no proposals drawn: {status}");
+    let shown = js(&c, "return document.getElementById('views').dataset.proposals").await;
+    assert_eq!(shown, json!(proposals.len().to_string()));
+    let prefix = format!("{} grasp{} in ", proposals.len(), if proposals.len() == 1 { "" } else { "s" });
+    assert!(status.starts_with(&prefix) && status.contains(" ms (grasp-ir-depth)"), "{status}");
+
+    // Click the best proposal's line, a little off its centre (on the way to a plate): it becomes a label.
+    let g = &proposals[0];
+    let f = |v: &Value, k: &str| v[k].as_f64().unwrap();
+    let (theta, width_px) = (f(g, "theta"), f(g, "width_px"));
+    let at = (f(g, "x") + 0.6 * width_px * theta.cos(), f(g, "y") + 0.6 * width_px * theta.sin());
+    let p = client_xy(&c, "depth", at.0, at.1).await;
+    drag(&c, p, p, false).await;
+    let after = js(&c, "return window.grasplab.proposals()").await.as_array().unwrap().clone();
+    let taken: Vec<&Value> = proposals.iter().filter(|q| !after.contains(q)).collect();
+    assert_eq!(taken.len(), 1, "one proposal taken: {taken:?}");
+    let taken = taken[0].clone();
+    let ls = labels(&c).await;
+    assert_eq!(ls.len(), n0 + 1, "{ls:?}");
+    let label = &ls[n0];
+    assert_eq!(label["class"], "positive");
+    assert!(close(label["center"][0].as_f64().unwrap(), f(&taken, "x"), 1e-6), "{label} vs {taken}");
+    assert!(close(label["center"][1].as_f64().unwrap(), f(&taken, "y"), 1e-6), "{label} vs {taken}");
+    assert_eq!(js(&c, "return window.grasplab.selected()").await, json!(n0));
+
+    // The live score of the selected (new) label appears in the info panel.
+    wait_secs(
+        &c,
+        "return /^model: [01]\\.\\d\\d \\(grasp-ir-depth\\)$/.test(document.getElementById('info-score').textContent)",
+        60,
+    )
+    .await;
+    screenshot(&c, "predict.png").await;
+
+    // It autosaves like a drawn label, and the server reads the proposal's orientation back from the corners.
+    wait_for(&c, "return document.getElementById('save-state').textContent.trim() === 'saved'").await;
+    let (_, stored) = state.store().labels(id).unwrap();
+    assert_eq!(stored.len(), n0 + 1);
+    let rect = &stored[n0].1.rect;
+    let d = grasplab::geometry::angle_diff(rect.grasp_orientation(), f(&taken, "theta"));
+    assert!(d < 1e-6, "grasp orientation {} vs the proposal's {}", rect.grasp_orientation(), f(&taken, "theta"));
+    let (long, short) = (rect.width().max(rect.height()), rect.width().min(rect.height()));
+    let w = f(&taken, "width_px");
+    assert!(close(long, 2.0 * w, 1e-6) && close(short, w, 1e-6), "{long} × {short} for width_px {w}");
+
+    // One undo step per accepted proposal.
+    press(&c, &[Key::Control.into(), 'z']).await;
+    assert_eq!(labels(&c).await.len(), n0);
+    press(&c, &[Key::Control.into(), Key::Shift.into(), 'z']).await;
+    assert_eq!(labels(&c).await.len(), n0 + 1);
+
+    c.find(Locator::Css("[data-action=\"clear-proposals\"]")).await.unwrap().click().await.unwrap();
+    assert_eq!(js(&c, "return document.getElementById('views').dataset.proposals").await, json!("0"));
+    assert!(js(&c, "return window.grasplab.proposals()").await.as_array().unwrap().is_empty());
     c.close().await.unwrap();
 }
