@@ -41,6 +41,9 @@ fn bench(c: &mut Criterion) {
         g.bench_function("parts/trunk", |b| b.iter(|| model.features(&refs).expect("trunk")));
         let features = model.features(&refs).expect("trunk");
         g.bench_function("parts/head-900", |b| b.iter(|| model.score_features(&features, &grid).expect("head")));
+        let encoded = model.encode(&grid).expect("encode");
+        g.bench_function("parts/encode-900", |b| b.iter(|| model.encode(&grid).expect("encode")));
+        g.bench_function("parts/joint-900", |b| b.iter(|| model.score_encoded(&features, &encoded).expect("joint")));
         g.bench_function("parts/unsplit-900", |b| b.iter(|| model.score_unsplit(&refs, &grid).expect("unsplit")));
         g.finish();
     }

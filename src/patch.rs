@@ -203,7 +203,10 @@ fn resample(at: impl Fn(usize, usize) -> Option<f32>, w: u32, h: u32, crop: &Cro
         for tx in &xs {
             let top = r0[tx.i0] * (1.0 - tx.f) + r0[tx.i1] * tx.f;
             let bottom = r1[tx.i0] * (1.0 - tx.f) + r1[tx.i1] * tx.f;
-            out.push((top * (1.0 - ty.f) + bottom * ty.f).round().clamp(0.0, 255.0));
+            // Round half up by truncation: the same as `round()` for these non-negative values and a
+            // single instruction instead of a libm call (this loop runs 50 176 times per channel).
+            let v = top * (1.0 - ty.f) + bottom * ty.f;
+            out.push(((v + 0.5) as i32).clamp(0, 255) as f32);
         }
     }
     out

@@ -57,23 +57,50 @@ class ApiError extends Error {
   }
 }
 
+/** The session's anti-CSRF token, once signed in on a server with API tokens (kept for the tab's life). */
+let csrfToken = sessionStorage.getItem('grasplab.csrf');
+
 /**
- * Sends a JSON request and returns the parsed body; throws `ApiError` on any failure.
+ * Signs in with an API token (asked for once) so the browser gets its HttpOnly session cookie; the
+ * CSRF token it answers goes with every state-changing request. Resolves false if the user gives none.
+ */
+async function signIn(reason) {
+  const token = window.prompt(`${reason}\n\nThis server needs an API token (annotate or admin scope):`);
+  if (!token) return false;
+  const res = await fetch('/api/session', {
+    method: 'POST',
+    headers: { 'Content-Type': 'application/json', Accept: 'application/json' },
+    body: JSON.stringify({ token }),
+  });
+  if (!res.ok) return signIn('That token was not accepted.');
+  const data = await res.json();
+  csrfToken = data.csrf;
+  if (csrfToken) sessionStorage.setItem('grasplab.csrf', csrfToken);
+  return true;
+}
+
+/**
+ * Sends a JSON request and returns the parsed body; throws `ApiError` on any failure. A 401 asks for
+ * an API token once and retries.
  * @param {string} method
  * @param {string} path
  * @param {object} [body]
  */
-async function api(method, path, body) {
+async function api(method, path, body, retried = false) {
   const init = { method, headers: { Accept: 'application/json' }, cache: 'no-store' };
   if (body !== undefined) {
     init.headers['Content-Type'] = 'application/json';
     init.body = JSON.stringify(body);
   }
+  if (csrfToken && method !== 'GET') init.headers['X-CSRF-Token'] = csrfToken;
   let res;
   try {
     res = await fetch(path, init);
   } catch (err) {
     throw new ApiError(0, { title: 'Network error', detail: `Cannot reach the server (${err.message}).` });
+  }
+  if (res.status === 401 && !retried && (await signIn('Sign in to grasplab.'))) {
+    return api(method, path, body, true);
   }
   const text = await res.text();
   let data = null;

@@ -26,16 +26,20 @@ POSE_FEATURES = 4 + 3 * GRID * GRID
 def encode_pose(poses: torch.Tensor) -> torch.Tensor:
     """(x, y, theta) -> [x', y', cos 2t, sin 2t, b_k, b_k cos 2t, b_k sin 2t for 49 bumps b_k(x, y)].
 
-    Angles enter only as cos 2theta and sin 2theta, so theta and theta + pi agree.
+    Angles enter only as cos 2theta and sin 2theta, so theta and theta + pi agree. Each bump is
+    exp(-((x - cx_k)^2 + (y - cy_k)^2) / (2 sigma^2)) over the 7x7 grid of centres, written as one
+    exp over 49 centres (not an outer product of two), which keeps the exported graph free of
+    shape arithmetic.
     """
     x = poses[..., 0:1]
     y = poses[..., 1:2]
     t = poses[..., 2:3]
     c, s = torch.cos(2 * t), torch.sin(2 * t)
     centres = (torch.arange(GRID, dtype=poses.dtype) + 0.5) * (INPUT_SIZE / GRID)
-    bx = torch.exp(-0.5 * ((x - centres) / SIGMA) ** 2)  # [..., 7]
-    by = torch.exp(-0.5 * ((y - centres) / SIGMA) ** 2)  # [..., 7]
-    bump = (by.unsqueeze(-1) * bx.unsqueeze(-2)).flatten(-2)  # [..., 49]
+    cx = centres.repeat(GRID)  # k = row * 7 + col: x varies fastest
+    cy = centres.repeat_interleave(GRID)
+    dx, dy = x - cx, y - cy  # [..., 49]
+    bump = torch.exp((dx * dx + dy * dy) * (-0.5 / (SIGMA * SIGMA)))
     return torch.cat([x / INPUT_SIZE - 0.5, y / INPUT_SIZE - 0.5, c, s, bump, bump * c, bump * s], dim=-1)
 
 
