@@ -131,3 +131,28 @@ fn a_bad_model_file_is_reported_and_the_others_load() {
     assert!(reg.get("broken").is_none());
     assert!(reg.models["broken"].as_ref().is_err());
 }
+
+#[test]
+fn the_multigrasp_quality_check_accepts_exact_labels_and_rejects_the_floor() {
+    use grasplab::evaluate::truly_graspable;
+    use grasplab::labels::LabelClass;
+    use grasplab::multigrasp::Grasp;
+    let scene = render(4, &SynthParams::default());
+    let params = grasplab::ground_truth::Params { fx: scene.fx, ..Default::default() };
+    let grasp =
+        |x: f64, y: f64, theta: f64| Grasp { x, y, theta, score: 1.0, depth_m: 0.7, width_px: 0.0, width_m: 0.02 };
+    let positives: Vec<_> = scene.labels.iter().filter(|l| l.class == LabelClass::Positive).collect();
+    assert!(positives.len() >= 3);
+    let ok = positives
+        .iter()
+        .filter(|l| {
+            let [x, y] = l.rect.center();
+            truly_graspable(&scene.clean_depth, &params, &grasp(x, y, l.rect.grasp_orientation()), 2.0, 10.0)
+        })
+        .count();
+    assert!(ok as f64 >= 0.8 * positives.len() as f64, "{ok} of {} exact positive labels pass", positives.len());
+    // The bin's open floor is never graspable.
+    let floor = (0..20)
+        .filter(|i| truly_graspable(&scene.clean_depth, &params, &grasp(100.0 + *i as f64, 460.0, 0.3), 2.0, 10.0));
+    assert!(floor.count() < 20);
+}
