@@ -337,7 +337,13 @@ fn parse_npy_header(bytes: &[u8]) -> Result<NpyHeader, ImagingError> {
         Ok(rest[colon + 1..].trim_start())
     };
     let descr_v = field("'descr'")?;
-    let q = descr_v.chars().next().ok_or_else(|| npy_err("empty descr"))?;
+    // The value is a quoted string; anything else (found by fuzzing: a multi-byte first
+    // character) is refused rather than sliced.
+    let q = descr_v
+        .chars()
+        .next()
+        .filter(|c| *c == '\'' || *c == '"')
+        .ok_or_else(|| npy_err("descr is not a quoted string"))?;
     let descr = descr_v[1..].split(q).next().unwrap_or("").to_string();
     let fortran = field("'fortran_order'")?.starts_with("True");
     let shape_v = field("'shape'")?;
@@ -491,6 +497,19 @@ pub fn npy_bytes(descr: &str, shape: &[usize], data: &[u8]) -> Vec<u8> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_npy_header_with_a_multibyte_value_is_refused_not_sliced() {
+        // Found by `cargo fuzz run decode_images`: it used to panic on a char boundary.
+        let bytes: &[u8] = &[
+            147, 78, 85, 77, 80, 89, 1, 0, 60, 0, 123, 39, 100, 101, 115, 99, 114, 39, 122, 32, 39, 60, 117, 50, 39,
+            44, 32, 39, 102, 111, 114, 116, 114, 97, 110, 95, 111, 114, 100, 101, 114, 39, 58, 221, 185, 97, 108, 115,
+            101, 44, 32, 39, 115, 104, 97, 112, 101, 39, 60, 102, 52, 51, 44, 51, 44, 32, 41, 61, 125, 10, 188, 188, 2,
+            2, 188, 2, 188, 2, 188, 2, 188, 2, 68, 73, 2,
+        ];
+        assert!(decode_depth(bytes, 0.001, Limits::default()).is_err());
+        assert!(read_npy_f32(bytes).is_err());
+    }
+
     use super::*;
 
     fn gray16_png(w: u32, h: u32, v: u16) -> Vec<u8> {
