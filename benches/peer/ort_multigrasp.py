@@ -8,7 +8,7 @@ patch with the 900 grid poses, then the patches with positives again with their 
 are the median of several runs on the same machine.
 
     cargo build --release
-    training/.venv/bin/pip install onnxruntime==1.32.0
+    training/.venv/bin/pip install -r benches/peer/requirements.txt
     training/.venv/bin/python benches/peer/ort_multigrasp.py --scene 2017 --model grasp-ir-depth
 """
 
