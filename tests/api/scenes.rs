@@ -154,6 +154,8 @@ async fn restart_keeps_everything() {
     assert_eq!(after["ground_truth"], "ready");
     assert_eq!(after["channels"], scene["channels"]);
     assert_eq!(server.get(&format!("/api/scenes/{id}/mask.png")).await.body, before_mask);
+    // Ready once the models folder is loaded again (`serve` starts that at once).
+    server.state.load_models().await.unwrap();
     let ready = server.get("/readyz").await;
     assert_eq!(ready.status, StatusCode::OK);
     assert_eq!(ready.json()["schema_version"], 1);
