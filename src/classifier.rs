@@ -126,14 +126,11 @@ impl std::fmt::Debug for Model {
     }
 }
 
-/// The three graphs of a model and the tensors that join them.
+/// The three graphs of a model: patches-only, poses-only, and joint.
 struct Split {
     trunk: tract_onnx::pb::ModelProto,
     poses: tract_onnx::pb::ModelProto,
     joint: tract_onnx::pb::ModelProto,
-    /// Inputs of the joint graph from the trunk, then from the pose graph.
-    patch_side: Vec<String>,
-    pose_side: Vec<String>,
 }
 
 fn float_value(name: &str) -> tract_onnx::pb::ValueInfoProto {
@@ -218,7 +215,7 @@ fn split(proto: &tract_onnx::pb::ModelProto) -> Result<Split, String> {
     let pose = part(pose_nodes, named(poses), Some(&pose_side));
     let joint_inputs = patch_side.iter().chain(&pose_side).map(|n| float_value(n)).collect();
     let joint = part(joint_nodes, joint_inputs, None);
-    Ok(Split { trunk, poses: pose, joint, patch_side, pose_side })
+    Ok(Split { trunk, poses: pose, joint })
 }
 
 /// A fact with every symbolic dimension replaced by `n` (the pose count, the only symbol).
@@ -279,7 +276,6 @@ impl Model {
             joint.set_input_fact(i, with_symbol(fact, &n)).map_err(load)?;
         }
         let joint = joint.into_optimized().and_then(|m| m.into_runnable()).map_err(load)?;
-        debug_assert_eq!(parts.patch_side.len() + parts.pose_side.len(), patch_facts.len() + pose_facts.len());
         Ok(Self { name, card, channels, trunk, poses, joint, full })
     }
 

@@ -51,7 +51,8 @@ pub enum IngestError {
     Store(#[from] StoreError),
 }
 
-fn positive(field: &'static str, v: Option<f64>, default: f64) -> Result<f64, IngestError> {
+/// `v` (or `default` when absent) if it is a finite positive number; else an error naming `field`.
+pub fn positive(field: &'static str, v: Option<f64>, default: f64) -> Result<f64, IngestError> {
     let v = v.unwrap_or(default);
     if !v.is_finite() || v <= 0.0 {
         return Err(IngestError::Field { field, detail: format!("must be a positive number, got {v}") });

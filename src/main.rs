@@ -559,12 +559,7 @@ fn run_classify(a: ClassifyArgs) -> Result<(), String> {
     let poses = grasplab::poses::parse_request_poses(&text, l.depth.width, l.depth.height, usize::MAX)
         .map_err(|e| format!("{}: {e}", a.poses.display()))?;
     let scores = grasplab::classifier::classify(&l.model, &l.frame(), &poses).map_err(|e| e.to_string())?;
-    let out: Vec<serde_json::Value> = poses
-        .iter()
-        .zip(&scores)
-        .map(|(p, s)| serde_json::json!({"x": p.x, "y": p.y, "theta": p.theta, "score": s}))
-        .collect();
-    println!("{}", serde_json::json!({"model": l.model.name, "scores": out}));
+    println!("{}", web::scores_json(&l.model.name, &poses, &scores));
     Ok(())
 }
 

@@ -14,6 +14,7 @@ use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 use serde_json::{Value, json};
 
+use super::scenes::{number, text};
 use super::{AppError, AppState};
 use crate::camera::{DEFAULT_DEPTH_SCALE, DEFAULT_FX};
 use crate::classifier::{self, Frame, Model};
@@ -38,18 +39,6 @@ struct Fields {
     stride: Option<f64>,
     padding: Option<f64>,
     reevaluate: Option<bool>,
-}
-
-fn text(field: &str, bytes: &Bytes) -> Result<String, AppError> {
-    String::from_utf8(bytes.to_vec()).map_err(|_| AppError::invalid(field, format!("{field} is not UTF-8 text")))
-}
-
-fn number(field: &str, bytes: &Bytes) -> Result<f64, AppError> {
-    let t = text(field, bytes)?;
-    match t.trim().parse::<f64>() {
-        Ok(v) if v.is_finite() => Ok(v),
-        _ => Err(AppError::invalid(field, format!("{field} must be a finite number, got {t:?}"))),
-    }
 }
 
 async fn read_fields(mut multipart: Multipart, allowed: &[&str]) -> Result<Fields, AppError> {
@@ -88,11 +77,6 @@ async fn read_fields(mut multipart: Multipart, allowed: &[&str]) -> Result<Field
     Ok(f)
 }
 
-fn positive(field: &str, v: Option<f64>, default: f64) -> Result<f64, AppError> {
-    let v = v.unwrap_or(default);
-    if v > 0.0 { Ok(v) } else { Err(AppError::invalid(field, format!("{field} must be positive, got {v}"))) }
-}
-
 /// Looks a model up, or says which exist.
 fn model(state: &AppState, name: Option<&str>) -> Result<Arc<Model>, AppError> {
     let name = name.unwrap_or(DEFAULT_MODEL);
@@ -114,13 +98,36 @@ struct Images {
     fx: f64,
 }
 
+impl Images {
+    /// The frame the library works on, with the default gripper.
+    fn frame(&self) -> Frame<'_> {
+        Frame { depth: &self.depth, ir: self.ir.as_ref(), fx: self.fx, gripper: Gripper::default() }
+    }
+
+    /// A stored scene without IR cannot feed a model that reads IR.
+    fn require_ir(&self, m: &Model, id: i64) -> Result<(), AppError> {
+        if m.needs_ir() && self.ir.is_none() {
+            return Err(AppError::invalid("model", format!("scene {id} has no IR image; model {} reads IR", m.name)));
+        }
+        Ok(())
+    }
+
+    /// Parses the request poses against the image and answers their scores.
+    fn classify(&self, m: &Model, poses: &str, max_poses: usize) -> Result<Json<Value>, AppError> {
+        let poses = crate::poses::parse_request_poses(poses, self.depth.width, self.depth.height, max_poses)
+            .map_err(|e| AppError::invalid(&e.field, e.to_string()))?;
+        let scores = classifier::classify(m, &self.frame(), &poses)?;
+        Ok(Json(scores_json(&m.name, &poses, &scores)))
+    }
+}
+
 fn decode(f: &Fields, limits: Limits, needs_ir: bool) -> Result<Images, AppError> {
     let depth_bytes = f
         .depth
         .as_ref()
         .ok_or_else(|| AppError::invalid("depth", "the field depth (16-bit PNG or .npy) is required"))?;
-    let scale = positive("depth_scale", f.depth_scale, DEFAULT_DEPTH_SCALE)?;
-    let fx = positive("fx", f.fx, DEFAULT_FX)?;
+    let scale = crate::ingest::positive("depth_scale", f.depth_scale, DEFAULT_DEPTH_SCALE)?;
+    let fx = crate::ingest::positive("fx", f.fx, DEFAULT_FX)?;
     let depth = imaging::decode_depth(depth_bytes, scale, limits)?;
     let ir = match &f.ir {
         Some(b) => {
@@ -134,7 +141,8 @@ fn decode(f: &Fields, limits: Limits, needs_ir: bool) -> Result<Images, AppError
     Ok(Images { depth, ir, fx })
 }
 
-fn scores_json(model: &str, poses: &[GraspPose], scores: &[f32]) -> Value {
+/// The `/classify` answer: `{model, scores: [{x, y, theta, score}]}` (also what `grasplab classify` prints).
+pub fn scores_json(model: &str, poses: &[GraspPose], scores: &[f32]) -> Value {
     let scores: Vec<Value> =
         poses.iter().zip(scores).map(|(p, s)| json!({"x": p.x, "y": p.y, "theta": p.theta, "score": s})).collect();
     json!({"model": model, "scores": scores})
@@ -148,16 +156,7 @@ pub async fn classify(State(state): State<AppState>, multipart: Multipart) -> Re
         AppError::invalid("poses", "the field poses (JSON [{\"x\", \"y\", \"theta\"}] in pixels, radians) is required")
     })?;
     let (limits, max_poses) = (state.config().limits, state.config().max_poses);
-    state
-        .inference(move || {
-            let img = decode(&f, limits, m.needs_ir())?;
-            let poses = crate::poses::parse_request_poses(&poses_text, img.depth.width, img.depth.height, max_poses)
-                .map_err(|e| AppError::invalid(&e.field, e.to_string()))?;
-            let frame = Frame { depth: &img.depth, ir: img.ir.as_ref(), fx: img.fx, gripper: Gripper::default() };
-            let scores = classifier::classify(&m, &frame, &poses)?;
-            Ok(Json(scores_json(&m.name, &poses, &scores)))
-        })
-        .await?
+    state.inference(move || decode(&f, limits, m.needs_ir())?.classify(&m, &poses_text, max_poses)).await?
 }
 
 /// Query of `/multigrasp`.
@@ -204,7 +203,7 @@ fn params(f: &Fields) -> Result<Params, AppError> {
 
 /// Runs multigrasp and answers JSON or the drawn PNG.
 fn multigrasp_reply(m: &Model, img: &Images, p: &Params, png: bool, started: Instant, decoded: Instant) -> Response {
-    let frame = Frame { depth: &img.depth, ir: img.ir.as_ref(), fx: img.fx, gripper: Gripper::default() };
+    let frame = img.frame();
     let out = match multigrasp::run(m, &frame, p) {
         Ok(o) => o,
         Err(e) => return AppError::from(e).into_response(),
@@ -281,18 +280,8 @@ pub async fn scene_classify(
     state
         .inference(move || {
             let img = scene_images(&store, id)?;
-            if m.needs_ir() && img.ir.is_none() {
-                return Err(AppError::invalid(
-                    "model",
-                    format!("scene {id} has no IR image; model {} reads IR", m.name),
-                ));
-            }
-            let poses =
-                crate::poses::parse_request_poses(&req.poses.to_string(), img.depth.width, img.depth.height, max_poses)
-                    .map_err(|e| AppError::invalid(&e.field, e.to_string()))?;
-            let frame = Frame { depth: &img.depth, ir: img.ir.as_ref(), fx: img.fx, gripper: Gripper::default() };
-            let scores = classifier::classify(&m, &frame, &poses)?;
-            Ok(Json(scores_json(&m.name, &poses, &scores)))
+            img.require_ir(&m, id)?;
+            img.classify(&m, &req.poses.to_string(), max_poses)
         })
         .await?
 }
@@ -328,12 +317,7 @@ pub async fn scene_multigrasp(
         .inference(move || {
             let started = Instant::now();
             let img = scene_images(&store, id)?;
-            if m.needs_ir() && img.ir.is_none() {
-                return Err(AppError::invalid(
-                    "model",
-                    format!("scene {id} has no IR image; model {} reads IR", m.name),
-                ));
-            }
+            img.require_ir(&m, id)?;
             Ok(multigrasp_reply(&m, &img, &p, false, started, Instant::now()))
         })
         .await?

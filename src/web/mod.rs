@@ -27,7 +27,7 @@ use tokio::net::TcpListener;
 use tokio::sync::Semaphore;
 
 pub use error::AppError;
-pub use inference::DEFAULT_MODEL;
+pub use inference::{DEFAULT_MODEL, scores_json};
 pub use queue::WorkQueue;
 
 use crate::classifier::Registry;

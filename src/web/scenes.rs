@@ -32,13 +32,18 @@ pub async fn list(State(state): State<AppState>) -> Result<Json<serde_json::Valu
     Ok(Json(serde_json::json!({ "folders": folders })))
 }
 
-fn text(field: &'static str, bytes: &Bytes) -> Result<String, AppError> {
+/// A multipart field as UTF-8 text (422 naming the field otherwise).
+pub(super) fn text(field: &str, bytes: &Bytes) -> Result<String, AppError> {
     String::from_utf8(bytes.to_vec()).map_err(|_| AppError::invalid(field, format!("{field} is not UTF-8 text")))
 }
 
-fn number(field: &'static str, bytes: &Bytes) -> Result<f64, AppError> {
+/// A multipart field as a finite number (422 naming the field otherwise).
+pub(super) fn number(field: &str, bytes: &Bytes) -> Result<f64, AppError> {
     let t = text(field, bytes)?;
-    t.trim().parse::<f64>().map_err(|_| AppError::invalid(field, format!("{field} must be a number, got {t:?}")))
+    match t.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        _ => Err(AppError::invalid(field, format!("{field} must be a finite number, got {t:?}"))),
+    }
 }
 
 /// `POST /api/scenes` (multipart: `depth` required; `ir`, `rgb`, `name`, `folder`,
