@@ -2,16 +2,17 @@
 //!
 //! - `multigrasp/640x480`: SPEC §8 in full, 165 patches × 900 poses plus 36 re-evaluated angles
 //!   per patch with positives (issue target: ≤ 300 ms p50 on the 2-core development machine).
-//! - `classify/900-poses-one-patch`: one patch cut from the image (SPEC §5) and 900 poses scored
-//!   on it, the trunk once (target: ≤ 5 ms).
+//! - `classify/900-poses-one-patch`: `classifier::classify` as `POST /classify` runs it, on 900
+//!   poses sharing one patch cut from the image (SPEC §5): the trunk once (target: ≤ 5 ms).
 //! - `parts/*`: the pieces — patch extraction, trunk, head over 900 poses.
 //!
-//! Run: `cargo bench --bench inference`.
+//! Run: `cargo bench --bench inference` (`GRASPLAB_BENCH_MODELS=DIR` benches another models folder).
 
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use grasplab::classifier::{Frame, Model};
+use grasplab::classifier::{self, Frame, Model};
+use grasplab::geometry::GraspPose;
 use grasplab::gripper::Gripper;
 use grasplab::multigrasp::{self, Params, grid_poses};
 use grasplab::synth::{SynthParams, render};
@@ -19,7 +20,10 @@ use grasplab::synth::{SynthParams, render};
 fn bench(c: &mut Criterion) {
     let scene = render(2017, &SynthParams::default());
     let frame = Frame { depth: &scene.depth, ir: Some(&scene.ir), fx: scene.fx, gripper: Gripper::default() };
-    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
+    // GRASPLAB_BENCH_MODELS points at another models folder, e.g. a re-export to compare.
+    let models = std::env::var_os("GRASPLAB_BENCH_MODELS")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("models"));
     let grid = grid_poses();
     for name in ["grasp-ir-depth", "grasp-depth"] {
         let model = Model::load(&models.join(format!("{name}.onnx"))).expect("shipped model");
@@ -29,11 +33,13 @@ fn bench(c: &mut Criterion) {
             b.iter(|| multigrasp::run(&model, &frame, &Params::default()).expect("multigrasp"))
         });
         let crop = frame.crop_at(320.0, 240.0).expect("depth");
+        // What `POST /classify` runs for 900 poses that share one patch (one centre, 900 angles):
+        // the trunk and the encoding side by side, then the joint part.
+        let image_poses: Vec<GraspPose> = (0..900)
+            .map(|k| GraspPose { x: 320.0, y: 240.0, theta: k as f64 * std::f64::consts::PI / 900.0 })
+            .collect();
         g.bench_function("classify/900-poses-one-patch", |b| {
-            b.iter(|| {
-                let f = model.features_for(&frame, &crop).expect("trunk");
-                model.score_features(&f, &grid).expect("head")
-            })
+            b.iter(|| classifier::classify(&model, &frame, &image_poses).expect("classify"))
         });
         g.bench_function("parts/extract-patch", |b| b.iter(|| model.channels_for(&frame, &crop).expect("patch")));
         let channels = model.channels_for(&frame, &crop).expect("patch");

@@ -451,7 +451,8 @@ impl Model {
 
 /// Scores grasp poses given in image pixels (SPEC §5–§6): each pose gets the patch sized by the
 /// depth at its centre and slid inside the image, is mapped into patch coordinates, and poses
-/// that share a patch share one trunk run. Patches run in parallel on rayon's pool.
+/// that share a patch share one trunk run. Patches run in parallel on rayon's pool, and within
+/// a patch its trunk and its poses' encoding.
 pub fn classify(model: &Model, frame: &Frame, poses: &[GraspPose]) -> Result<Vec<f32>, ClassifierError> {
     // Group poses by their exact crop: the same centre (at any angles) gives the same patch.
     let mut groups: BTreeMap<[u64; 3], (Crop, Vec<usize>)> = BTreeMap::new();
@@ -468,7 +469,6 @@ pub fn classify(model: &Model, frame: &Frame, poses: &[GraspPose]) -> Result<Vec
     let results: Vec<Result<Vec<f32>, ClassifierError>> = groups
         .par_iter()
         .map(|(crop, members)| {
-            let features = model.features_for(frame, crop)?;
             let local: Vec<(f32, f32, f32)> = members
                 .iter()
                 .map(|&i| {
@@ -476,7 +476,10 @@ pub fn classify(model: &Model, frame: &Frame, poses: &[GraspPose]) -> Result<Vec
                     (u as f32, v as f32, poses[i].theta as f32)
                 })
                 .collect();
-            model.score_features(&features, &local)
+            // The trunk and the pose encoding are independent halves of the graph (SPEC §6):
+            // on an idle second core they overlap, which is most of one patch's latency.
+            let (features, encoded) = rayon::join(|| model.features_for(frame, crop), || model.encode(&local));
+            model.score_encoded(&features?, &encoded?)
         })
         .collect();
     let mut scores = vec![0.0f32; poses.len()];

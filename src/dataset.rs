@@ -9,6 +9,17 @@
 //! - `poses.npy` float32 `[M, 3]` (x, y in patch pixels, θ radians), `pose_patch.npy` int64 `[M]`
 //!   (row in `patches.npy`), `pose_success.npy` uint8 `[M]` (1 = positive pose).
 //!
+//! With `background > 0`, each training scene that has a noise-free depth (synthetic scenes)
+//! also gets that many *background patches* (`patch_class` 2, label corners all 0): a crop
+//! centred anywhere in the image, sized from the depth there (SPEC §5), with poses anywhere in
+//! the patch classed by the exact ground truth (SPEC §3) on the noise-free depth. SPEC §5 only
+//! ever shows the network patches around labels, so it has never seen the floor and the bin
+//! walls that multigrasp (SPEC §8) sweeps over. A pose inside one of the scene's labels keeps
+//! the label's class (SPEC §5's rule, so the two kinds of patch never disagree); any other pose
+//! is positive iff the exact ground truth is positive within 2 px and 10° of it (the tolerance
+//! of multigrasp's quality measure). Validation stays pure SPEC §5, so the thesis's tables keep
+//! their meaning.
+//!
 //! Each patch keeps at most `max_poses` of its label's grid poses, drawn at random (all of them
 //! for small labels): a patch is seen only a few times in training, and the full grids of large
 //! negative labels would otherwise dominate the file.
@@ -43,6 +54,8 @@ pub struct Options {
     pub max_poses: usize,
     /// The gripper whose stroke sizes the patches.
     pub gripper: Gripper,
+    /// Background patches per training scene with a noise-free depth (module docs; 0 = SPEC §5 only).
+    pub background: usize,
 }
 
 impl Default for Options {
@@ -54,6 +67,7 @@ impl Default for Options {
             per_negative: 1,
             max_poses: 128,
             gripper: Gripper::default(),
+            background: 0,
         }
     }
 }
@@ -112,6 +126,8 @@ pub struct Sample {
     pub scene: i64,
     /// Whether the label is positive.
     pub positive: bool,
+    /// A background patch (no label; poses classed by exact ground truth).
+    pub background: bool,
     /// The label in patch coordinates.
     pub label: crate::geometry::RotatedRect,
     /// IR then depth, `INPUT_SIZE`² each, in [0, 255].
@@ -141,6 +157,15 @@ pub fn load_images(store: &Store, scene: &SceneInfo) -> Result<SceneImages, Data
     Ok(SceneImages { depth, ir })
 }
 
+/// The noise-free depth of a scene, if it has one (synthetic scenes).
+pub fn load_clean(store: &Store, scene: &SceneInfo) -> Result<Option<DepthImage>, DatasetError> {
+    let Some(png) = store.image(scene.id, "depth_clean")? else { return Ok(None) };
+    let limits = Limits { max_width: scene.width, max_height: scene.height };
+    imaging::decode_depth(&png, scene.depth_scale, limits)
+        .map(Some)
+        .map_err(|e| DatasetError::Scene { scene: scene.id, detail: e.to_string() })
+}
+
 /// The training samples of one label (SPEC §5): random patches sized from the depth at the
 /// label's centre, placed within the smart margins, slid inside by the cropper.
 pub fn label_samples(
@@ -160,14 +185,7 @@ pub fn label_samples(
     (0..count)
         .map(|_| {
             let crop = patch::random_crop(&label.rect, side, positive, w, h, rng);
-            let channels = patch::extract(&images.depth, images.ir.as_ref(), &crop);
-            let mut pixels = Vec::with_capacity(2 * INPUT_SIZE * INPUT_SIZE);
-            if images.ir.is_none() {
-                pixels.resize(INPUT_SIZE * INPUT_SIZE, 0);
-            }
-            for c in &channels {
-                pixels.extend(c.iter().map(|v| v.round().clamp(0.0, 255.0) as u8));
-            }
+            let pixels = patch_pixels(images, &crop);
             let rect = crop.rect_to_patch(&label.rect);
             let mut all = poses::label_poses(&rect, positive);
             // A partial Fisher–Yates draws max_poses of them without bias.
@@ -178,9 +196,80 @@ pub fn label_samples(
             }
             all.truncate(keep);
             let poses = all.iter().map(|(p, c)| (p.x as f32, p.y as f32, p.theta as f32, u8::from(*c))).collect();
-            Sample { scene, positive, label: rect, pixels, poses }
+            Sample { scene, positive, background: false, label: rect, pixels, poses }
         })
         .collect()
+}
+
+/// The patch's pixels as the export stores them: IR (all 0 without IR) then depth, rounded.
+fn patch_pixels(images: &SceneImages, crop: &patch::Crop) -> Vec<u8> {
+    let channels = patch::extract(&images.depth, images.ir.as_ref(), crop);
+    let mut pixels = Vec::with_capacity(2 * INPUT_SIZE * INPUT_SIZE);
+    if images.ir.is_none() {
+        pixels.resize(INPUT_SIZE * INPUT_SIZE, 0);
+    }
+    for c in &channels {
+        pixels.extend(c.iter().map(|v| v.round().clamp(0.0, 255.0) as u8));
+    }
+    pixels
+}
+
+/// The class of a background pose in image coordinates (module docs): a label's class
+/// where it lies inside labels, else exact ground truth within 2 px and 10°.
+pub fn background_class(
+    clean: &DepthImage,
+    gt: &crate::ground_truth::Params,
+    labels: &[Label],
+    x: f64,
+    y: f64,
+    theta: f64,
+) -> bool {
+    let mut inside = labels.iter().filter(|l| l.rect.contains(x, y)).peekable();
+    if inside.peek().is_some() {
+        return inside.any(|l| poses::pose_class(l.class == LabelClass::Positive, l.rect.grasp_orientation(), theta));
+    }
+    crate::evaluate::graspable_near(clean, gt, x, y, theta, 2.0, 10.0)
+}
+
+/// `opts.background` patches of one scene (module docs): centres uniform over the image, each
+/// patch sized from the (noisy, as served) depth at its centre and slid inside by the cropper;
+/// `max_poses` poses uniform over the patch at angles `k·π/36` (multigrasp's angles), classed
+/// by [`background_class`].
+pub fn background_samples(
+    images: &SceneImages,
+    clean: &DepthImage,
+    labels: &[Label],
+    fx: f64,
+    scene: i64,
+    opts: &Options,
+    rng: &mut Rng,
+) -> Vec<Sample> {
+    let (w, h) = (images.depth.width, images.depth.height);
+    let gt = crate::ground_truth::Params { gripper: opts.gripper, fx, ..Default::default() };
+    let mut out = Vec::with_capacity(opts.background.min(1024));
+    // Centres on holes in the depth are skipped; a bounded number of tries keeps a scene
+    // with little depth from looping.
+    for _ in 0..opts.background * 4 {
+        if out.len() == opts.background {
+            break;
+        }
+        let (cx, cy) = (rng.range(0.0, w as f64 - 1.0), rng.range(0.0, h as f64 - 1.0));
+        let Some(z) = patch::center_depth(&images.depth, cx, cy) else { continue };
+        let crop = patch::Crop::inside(cx, cy, patch::patch_side(fx, opts.gripper.stroke, z), w, h);
+        let pixels = patch_pixels(images, &crop);
+        let poses = (0..opts.max_poses)
+            .map(|_| {
+                let (u, v) = (rng.range(0.0, INPUT_SIZE as f64 - 1.0), rng.range(0.0, INPUT_SIZE as f64 - 1.0));
+                let theta = rng.below(36) as f64 * std::f64::consts::PI / 36.0;
+                let (x, y) = crop.to_image(u, v);
+                let ok = background_class(clean, &gt, labels, x, y, theta);
+                (u as f32, v as f32, theta as f32, u8::from(ok))
+            })
+            .collect();
+        let label = crate::geometry::RotatedRect { points: [[0.0; 2]; 4] };
+        out.push(Sample { scene, positive: false, background: true, label, pixels, poses });
+    }
+    out
 }
 
 /// Streams samples into the `.npy` files of one split.
@@ -241,7 +330,7 @@ impl SplitWriter {
         let row = self.patch_count as i64;
         self.patch_count += 1;
         self.scene.push(s.scene);
-        self.class.push(u8::from(s.positive));
+        self.class.push(if s.background { 2 } else { u8::from(s.positive) });
         self.label.extend(s.label.points.iter().flat_map(|p| [p[0] as f32, p[1] as f32]));
         for &(x, y, t, c) in &s.poses {
             self.poses.extend([x, y, t]);
@@ -312,10 +401,18 @@ pub fn export(
                 let images = load_images(store, scene)?;
                 let (_, labels) = store.labels(scene.id)?;
                 let mut rng = Rng::new(opts.seed ^ (scene.id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-                Ok(labels
+                let mut samples: Vec<Sample> = labels
                     .iter()
                     .flat_map(|(_, l)| label_samples(&images, scene.fx, scene.id, l, opts, &mut rng))
-                    .collect())
+                    .collect();
+                let labels: Vec<Label> = labels.into_iter().map(|(_, l)| l).collect();
+                let background = opts.background > 0 && !val_ids.contains(&scene.id);
+                if let Some(clean) = if background { load_clean(store, scene)? } else { None } {
+                    // Its own stream, so the label patches stay those of an export without background.
+                    let mut bg_rng = Rng::new(rng.next_u64() ^ 0xB4C6_0000);
+                    samples.extend(background_samples(&images, &clean, &labels, scene.fx, scene.id, opts, &mut bg_rng));
+                }
+                Ok(samples)
             })
             .collect();
         for (scene, samples) in chunk.iter().zip(results) {
@@ -335,6 +432,8 @@ pub fn export(
         "pose_encoding": "x, y in patch pixels (0..223, pixel centres), theta in radians [0, pi)",
         "pose_rule": "3 px grid inside the label x pi/18 angles; positive iff the label is positive and |theta - orientation| <= pi/12 (mod pi)",
         "max_poses_per_patch": opts.max_poses,
+        "background_per_train_scene": opts.background,
+        "background_rule": "patch_class 2: centre uniform over the image, poses uniform over the patch at k*pi/36, positive iff SPEC §3 ground truth on the noise-free depth at the nearest pixel",
         "patches_per_label": {"positive": opts.per_positive, "negative": opts.per_negative},
         "gripper": opts.gripper,
         "seed": opts.seed,
@@ -350,6 +449,51 @@ pub fn export(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn background_patches_follow_labels_inside_them_and_exact_ground_truth_elsewhere() {
+        let params = crate::synth::SynthParams { width: 320, height: 240, ..Default::default() };
+        let scene = crate::synth::render(4, &params);
+        let gt = crate::ground_truth::Params { fx: scene.fx, ..Default::default() };
+        let positive = scene.labels.iter().find(|l| l.class == LabelClass::Positive).expect("a positive label");
+        let [cx, cy] = positive.rect.center();
+        let o = positive.rect.grasp_orientation();
+        let class = |x, y, t| background_class(&scene.clean_depth, &gt, &scene.labels, x, y, t);
+        assert!(class(cx, cy, o), "inside a positive label, at its orientation");
+        assert!(!class(cx, cy, o + std::f64::consts::FRAC_PI_2), "inside it, across");
+        // Outside every label: exactly the ground truth within 2 px and 10°.
+        let outside = |x: f64, y: f64| !scene.labels.iter().any(|l| l.rect.contains(x, y));
+        let mut rng = Rng::new(5);
+        let (mut seen_pos, mut seen_neg) = (0, 0);
+        for _ in 0..3000 {
+            let (x, y, t) = (rng.range(0.0, 319.0), rng.range(0.0, 239.0), rng.range(0.0, 3.14));
+            if !outside(x, y) {
+                continue;
+            }
+            let truth = crate::evaluate::graspable_near(&scene.clean_depth, &gt, x, y, t, 2.0, 10.0);
+            assert_eq!(class(x, y, t), truth);
+            if truth { seen_pos += 1 } else { seen_neg += 1 }
+        }
+        assert!(seen_neg > 0, "{seen_pos} positive, {seen_neg} negative");
+
+        let images = SceneImages { depth: scene.depth.clone(), ir: Some(scene.ir.clone()) };
+        let opts = Options { background: 5, max_poses: 40, ..Default::default() };
+        let samples =
+            background_samples(&images, &scene.clean_depth, &scene.labels, scene.fx, 1, &opts, &mut Rng::new(1));
+        assert_eq!(samples.len(), 5);
+        for s in &samples {
+            assert!(s.background && !s.positive);
+            assert_eq!(s.pixels.len(), 2 * INPUT_SIZE * INPUT_SIZE);
+            assert_eq!(s.poses.len(), 40);
+            let last = (INPUT_SIZE - 1) as f32;
+            assert!(s.poses.iter().all(|&(u, v, t, _)| (0.0..=last).contains(&u)
+                && (0.0..=last).contains(&v)
+                && (0.0..std::f32::consts::PI).contains(&t)));
+        }
+        let again =
+            background_samples(&images, &scene.clean_depth, &scene.labels, scene.fx, 1, &opts, &mut Rng::new(1));
+        assert_eq!(again[0].poses, samples[0].poses, "seeded");
+    }
 
     #[test]
     fn split_is_by_scene_and_deterministic() {

@@ -209,18 +209,32 @@ pub fn truly_graspable(
     px: f64,
     deg: f64,
 ) -> bool {
+    graspable_near(clean, params, g.x, g.y, g.theta, px, deg)
+}
+
+/// Whether the pose `(x, y, θ)` in image pixels is positive under SPEC §3 on `clean` at some
+/// pixel within `px` pixels and some angle within `deg` degrees (1° steps).
+pub fn graspable_near(
+    clean: &crate::imaging::DepthImage,
+    params: &crate::ground_truth::Params,
+    gx: f64,
+    gy: f64,
+    gtheta: f64,
+    px: f64,
+    deg: f64,
+) -> bool {
     let r = px.ceil() as i64;
-    let (cx, cy) = (g.x.round() as i64, g.y.round() as i64);
+    let (cx, cy) = (gx.round() as i64, gy.round() as i64);
     let steps = deg.floor() as i64;
     for dy in -r..=r {
         for dx in -r..=r {
             let (x, y) = (cx + dx, cy + dy);
-            let near = ((x as f64 - g.x).powi(2) + (y as f64 - g.y).powi(2)).sqrt() <= px;
+            let near = ((x as f64 - gx).powi(2) + (y as f64 - gy).powi(2)).sqrt() <= px;
             if !near || x < 0 || y < 0 || x >= clean.width as i64 || y >= clean.height as i64 {
                 continue;
             }
             for k in -steps..=steps {
-                let theta = g.theta + (k as f64).to_radians();
+                let theta = gtheta + (k as f64).to_radians();
                 if crate::ground_truth::pose_positive(clean, params, x as u32, y as u32, theta) {
                     return true;
                 }
@@ -243,10 +257,7 @@ pub fn multigrasp_quality(
         thresholds.iter().map(|&t| GraspQuality { threshold: t, ..Default::default() }).collect();
     for &id in scene_ids {
         let info = store.scene(id)?;
-        let Some(clean_png) = store.image(id, "depth_clean")? else { continue };
-        let limits = crate::imaging::Limits { max_width: info.width, max_height: info.height };
-        let clean = crate::imaging::decode_depth(&clean_png, info.depth_scale, limits)
-            .map_err(|e| DatasetError::Scene { scene: id, detail: e.to_string() })?;
+        let Some(clean) = dataset::load_clean(store, &info)? else { continue };
         let images = dataset::load_images(store, &info)?;
         let frame = crate::classifier::Frame {
             depth: &images.depth,

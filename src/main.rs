@@ -175,6 +175,10 @@ struct DatasetArgs {
     /// Poses kept per patch.
     #[arg(long, default_value_t = 128)]
     max_poses: usize,
+    /// Background patches per training scene with a noise-free depth: anywhere in the image,
+    /// poses classed by exact ground truth (beyond SPEC §5; 0 = none).
+    #[arg(long, default_value_t = 0)]
+    background: usize,
 }
 
 #[derive(Args)]
@@ -463,6 +467,7 @@ fn run_dataset(a: DatasetArgs) -> Result<(), String> {
         val_fraction: a.val_fraction,
         seed: a.seed,
         max_poses: a.max_poses,
+        background: a.background,
         ..Default::default()
     };
     let started = Instant::now();

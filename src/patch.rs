@@ -197,17 +197,29 @@ fn resample(at: impl Fn(usize, usize) -> Option<f32>, w: u32, h: u32, crop: &Cro
     // The sample position of output (u, v) is separable: x depends on u only, y on v only.
     let xs: Vec<Tap> = (0..INPUT_SIZE).map(|u| tap(crop.to_image(u as f64, 0.0).0 - x0 as f64, ww)).collect();
     let ys: Vec<Tap> = (0..INPUT_SIZE).map(|v| tap(crop.to_image(0.0, v as f64).1 - y0 as f64, wh)).collect();
+    // Horizontal pass once per source row the vertical taps read (a source row feeds several
+    // output rows when a patch is enlarged), then the vertical pass over whole rows. The same
+    // products in the same order as the direct formula (`direct` in the tests), so the values
+    // are bit for bit those of one bilinear sample per output pixel.
+    let (first, last) = match (ys.first(), ys.last()) {
+        (Some(a), Some(b)) => (a.i0, b.i1),
+        _ => return Vec::new(),
+    };
+    let mut rows = vec![0.0f32; (last - first + 1) * INPUT_SIZE];
+    for (r, row) in rows.chunks_exact_mut(INPUT_SIZE).enumerate() {
+        let src = &norm[(first + r) * ww..(first + r + 1) * ww];
+        for (o, tx) in row.iter_mut().zip(&xs) {
+            *o = src[tx.i0] * (1.0 - tx.f) + src[tx.i1] * tx.f;
+        }
+    }
     let mut out = Vec::with_capacity(INPUT_SIZE * INPUT_SIZE);
     for ty in &ys {
-        let (r0, r1) = (&norm[ty.i0 * ww..(ty.i0 + 1) * ww], &norm[ty.i1 * ww..(ty.i1 + 1) * ww]);
-        for tx in &xs {
-            let top = r0[tx.i0] * (1.0 - tx.f) + r0[tx.i1] * tx.f;
-            let bottom = r1[tx.i0] * (1.0 - tx.f) + r1[tx.i1] * tx.f;
-            // Round half up by truncation: the same as `round()` for these non-negative values and a
-            // single instruction instead of a libm call (this loop runs 50 176 times per channel).
-            let v = top * (1.0 - ty.f) + bottom * ty.f;
-            out.push(((v + 0.5) as i32).clamp(0, 255) as f32);
-        }
+        let top = &rows[(ty.i0 - first) * INPUT_SIZE..(ty.i0 - first + 1) * INPUT_SIZE];
+        let bottom = &rows[(ty.i1 - first) * INPUT_SIZE..(ty.i1 - first + 1) * INPUT_SIZE];
+        let (a, b) = (1.0 - ty.f, ty.f);
+        // Round half up by truncation: the same as `round()` for these non-negative values, and
+        // it vectorises.
+        out.extend(top.iter().zip(bottom).map(|(&t, &u)| ((t * a + u * b + 0.5) as i32).clamp(0, 255) as f32));
     }
     out
 }
@@ -308,6 +320,51 @@ mod tests {
         assert!((at(&ch[1], 100.0, 80.0) - 255.0).abs() < 1e-3, "near is bright");
         assert!(at(&ch[1], 80.0, 60.0).abs() < 1e-3);
         assert!(ch.iter().all(|c| c.len() == INPUT_SIZE * INPUT_SIZE && c.iter().all(|v| (0.0..=255.0).contains(v))));
+    }
+
+    /// One bilinear sample per output pixel: the definition `resample`'s two passes must equal.
+    fn direct(depth: &DepthImage, crop: &Crop) -> Vec<f32> {
+        let (w, h) = (depth.width, depth.height);
+        let (x0, y0, x1, y1) = window(crop, w, h);
+        let (ww, wh) = (x1 - x0 + 1, y1 - y0 + 1);
+        let mut win = Vec::new();
+        for y in y0..=y1 {
+            win.extend((x0..=x1).map(|x| {
+                let u = depth.units[y * w as usize + x];
+                (u != 0).then_some(u as f32)
+            }));
+        }
+        let norm = normalise(&win, true);
+        let mut out = Vec::new();
+        for v in 0..INPUT_SIZE {
+            let ty = tap(crop.to_image(0.0, v as f64).1 - y0 as f64, wh);
+            for u in 0..INPUT_SIZE {
+                let tx = tap(crop.to_image(u as f64, 0.0).0 - x0 as f64, ww);
+                let at = |row: usize, i: usize| norm[row * ww + i];
+                let top = at(ty.i0, tx.i0) * (1.0 - tx.f) + at(ty.i0, tx.i1) * tx.f;
+                let bottom = at(ty.i1, tx.i0) * (1.0 - tx.f) + at(ty.i1, tx.i1) * tx.f;
+                let v = top * (1.0 - ty.f) + bottom * ty.f;
+                out.push(((v + 0.5) as i32).clamp(0, 255) as f32);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn resample_equals_one_bilinear_sample_per_pixel() {
+        let mut rng = Rng::new(11);
+        let (w, h) = (160u32, 120u32);
+        let units: Vec<u16> =
+            (0..w * h).map(|i| if i % 97 == 0 { 0 } else { 600 + (rng.below(400) as u16) + (i % 7) as u16 }).collect();
+        let depth = DepthImage::new(w, h, units, 0.001);
+        // Enlarged, shrunk, at the borders, and larger than the image.
+        for side in [23.0, 57.5, 140.0, 300.0, 400.0] {
+            for _ in 0..6 {
+                let crop = Crop::inside(rng.range(-20.0, 180.0), rng.range(-20.0, 140.0), side, w, h);
+                let ours = extract(&depth, None, &crop);
+                assert_eq!(ours[0], direct(&depth, &crop), "{crop:?}");
+            }
+        }
     }
 
     #[test]

@@ -70,6 +70,7 @@ def main():
     ap.add_argument("--model", default="grasp-ir-depth")
     ap.add_argument("--scene", type=int, default=2017, help="seed of the synthetic 640x480 scene")
     ap.add_argument("--bin", default=str(ROOT / "target" / "release" / "grasplab"))
+    ap.add_argument("--models", type=Path, default=ROOT / "models", help="models folder (both sides read it)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--runs", type=int, default=7)
     ap.add_argument("--threshold", type=float, default=0.5)
@@ -83,8 +84,8 @@ def main():
     ir = Path(str(depth).replace(".depth.png", ".ir.png"))
     meta = json.loads(Path(str(depth).replace(".depth.png", ".json")).read_text())
     frame = ["--depth", str(depth), "--fx", str(meta.get("fx", 475.0)), "--model", args.model,
-             "--models", str(ROOT / "models"), "--threshold", str(args.threshold)]
-    if "ir" in json.loads((ROOT / "models" / f"{args.model}.json").read_text())["channels"]:
+             "--models", str(args.models), "--threshold", str(args.threshold)]
+    if "ir" in json.loads((args.models / f"{args.model}.json").read_text())["channels"]:
         frame += ["--ir", str(ir)]
 
     ours = []
@@ -100,7 +101,7 @@ def main():
     opts.intra_op_num_threads = args.threads
     opts.inter_op_num_threads = 1
     opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    sess = ort.InferenceSession(str(ROOT / "models" / f"{args.model}.onnx"), opts, providers=["CPUExecutionProvider"])
+    sess = ort.InferenceSession(str(args.models / f"{args.model}.onnx"), opts, providers=["CPUExecutionProvider"])
     best = None
     for batch in (1, 8, 32):
         peer_multigrasp(sess, patches, grid, args.threshold, batch)  # warm-up

@@ -7,7 +7,8 @@ layers (batch-norm + ReLU, dropout 0.5 before the last), 2 outputs [failure, suc
 The served model (`ServedModel`) takes `patches [P, C, 224, 224]` (values in [0, 255]) and
 `poses [P, N, 3]` (x, y in patch pixels, theta in radians) and returns the success
 probability `[P, N]`: the trunk runs once per patch, and the first fully connected layer,
-linear in [features; pose], is split into a per-patch and a per-pose part (thesis 3.8).
+linear in [features; pose], is split into a per-patch and a per-pose part (thesis 3.8);
+batch-norms are folded into the layers before them and the softmax becomes one sigmoid.
 """
 
 import math
@@ -107,7 +108,12 @@ def _bn_affine(bn: nn.BatchNorm1d):
 
 
 class ServedModel(nn.Module):
-    """patches [P, C, 224, 224], poses [P, N, 3] -> success [P, N]; the trunk once per patch."""
+    """patches [P, C, 224, 224], poses [P, N, 3] -> success [P, N]; the trunk once per patch.
+
+    The same function as `GraspNet` in eval mode, in the form that is cheapest to serve: each
+    batch-norm is folded into the linear layer before it, and softmax over [failure, success]
+    is written as sigmoid(l_success - l_failure), one output instead of two.
+    """
 
     def __init__(self, net: GraspNet):
         super().__init__()
@@ -116,14 +122,15 @@ class ServedModel(nn.Module):
     def forward(self, patches: torch.Tensor, poses: torch.Tensor) -> torch.Tensor:
         net = self.net
         f = net.trunk_features(patches)  # [P, F]
-        w = net.fc1.weight  # [H, F + 4]
-        per_patch = f @ w[:, : net.features].T + net.fc1.bias  # [P, H]
-        per_pose = encode_pose(poses) @ w[:, net.features :].T  # [P, N, H]
         s1, b1 = _bn_affine(net.bn1)
-        h = torch.relu((per_patch.unsqueeze(1) + per_pose) * s1 + b1)
+        w1 = net.fc1.weight * s1.unsqueeze(1)  # [H, F + pose features]
+        per_patch = f @ w1[:, : net.features].T + (net.fc1.bias * s1 + b1)  # [P, H]
+        per_pose = encode_pose(poses) @ w1[:, net.features :].T  # [P, N, H]
+        h = torch.relu(per_patch.unsqueeze(1) + per_pose)
         s2, b2 = _bn_affine(net.bn2)
-        h = torch.relu(net.fc2(h) * s2 + b2)
-        return torch.softmax(net.fc3(h), dim=-1)[..., 1]
+        h = torch.relu(h @ (net.fc2.weight * s2.unsqueeze(1)).T + (net.fc2.bias * s2 + b2))
+        w3, c3 = net.fc3.weight[1] - net.fc3.weight[0], net.fc3.bias[1] - net.fc3.bias[0]
+        return torch.sigmoid(h @ w3 + c3)
 
 
 def rotate(patches: torch.Tensor, poses: torch.Tensor, k: int):

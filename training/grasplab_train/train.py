@@ -75,6 +75,8 @@ def main(argv=None):
     ap.add_argument("--extra-poses", type=int, default=15,
                     help="further poses of each sampled patch in the loss (coin-flip balanced); 0 = the thesis's one pose")
     ap.add_argument("--lr-min", type=float, default=5e-5, help="cosine decay of the learning rate down to this")
+    ap.add_argument("--pos-weight", type=float, default=1.0,
+                    help="weight of the positive class in the loss; >1 trades precision for recall at a fixed threshold")
     ap.add_argument("--resume", type=Path, help="continue from NAME.pt (fresh Adam state); steps count on from its log")
     args = ap.parse_args(argv)
 
@@ -94,7 +96,8 @@ def main(argv=None):
         first_step = history_before[-1]["step"] + 1
         seconds_before = history_before[-1]["seconds"]
     opt = torch.optim.Adam(net.parameters(), lr=args.lr, betas=(0.9, 0.999), eps=1e-8)
-    loss_fn = nn.CrossEntropyLoss()
+    # A positive weight w moves the loss optimum from p to w·p / (w·p + 1 − p): the same ranking, surer positives.
+    loss_fn = nn.CrossEntropyLoss(weight=torch.tensor([1.0, args.pos_weight]))
     val_idx = torch.randperm(len(val), generator=torch.Generator().manual_seed(99))[: args.val_poses]
     val_truth = val.success[val_idx].numpy()
 
@@ -133,7 +136,9 @@ def main(argv=None):
         if step % args.val_every == 0 or step == last:
             prob = evaluate(net, val, val_idx)
             rec["val"] = metrics(prob, val_truth, 0.5)
-            print(f"step {step}: loss {float(loss):.4f} val {rec['val']} ({rec['seconds']:.0f} s)", flush=True)
+            rec["val_0.9"] = metrics(prob, val_truth, 0.9)
+            print(f"step {step}: loss {float(loss):.4f} val {rec['val']} at 0.9 {rec['val_0.9']} ({rec['seconds']:.0f} s)",
+                  flush=True)
         log.write(json.dumps(rec) + "\n")
         log.flush()
         history.append(rec)
@@ -174,6 +179,7 @@ def main(argv=None):
             "resumed": "continued at step %d from a checkpoint (Adam state restarted)" % first_step if args.resume else None,
             "batch": args.batch,
             "optimiser": f"Adam lr {args.lr} with cosine decay to {args.lr_min}, betas 0.9/0.999, eps 1e-8",
+            "loss": f"cross-entropy, positive class weight {args.pos_weight}",
             "sampler": "coin flip per sample for the class, random rotation by k*pi/2; "
             f"{args.extra_poses} further coin-flip poses of each sampled patch share its trunk run",
             "seconds": round(elapsed, 1),
