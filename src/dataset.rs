@@ -466,7 +466,7 @@ mod tests {
         let mut rng = Rng::new(5);
         let (mut seen_pos, mut seen_neg) = (0, 0);
         for _ in 0..3000 {
-            let (x, y, t) = (rng.range(0.0, 319.0), rng.range(0.0, 239.0), rng.range(0.0, 3.14));
+            let (x, y, t) = (rng.range(0.0, 319.0), rng.range(0.0, 239.0), rng.range(0.0, std::f64::consts::PI));
             if !outside(x, y) {
                 continue;
             }
