@@ -60,6 +60,18 @@ pub enum ClassifierError {
 
 type Plan = Arc<TypedSimplePlan>;
 
+/// Pose counts that also get plans of fixed size — multigrasp's 36 re-evaluated angles and its
+/// 5×5×36 grid (SPEC §8): tract plans a known shape better than a symbolic one (measured: the
+/// joint part over 900 poses 0.49 → 0.33 ms).
+pub const FIXED_POSE_COUNTS: [usize; 2] = [36, 900];
+
+/// The pose and joint plans for one fixed pose count.
+struct Fixed {
+    n: usize,
+    poses: Plan,
+    joint: Plan,
+}
+
 /// What the trunk computed for one patch: the tensors where the ONNX graph's patch-only part
 /// feeds the part that also depends on poses (the per-patch half of the first fully connected
 /// layer, SPEC §6). Computed once per patch and reused for any number of pose batches (thesis 3.8).
@@ -106,7 +118,8 @@ impl std::fmt::Debug for EncodedPoses {
 /// The ONNX graph is split mechanically by what each tensor depends on: `patches` only (the
 /// trunk plan), `poses` only (the pose plan), or both (the joint plan, fed by the tensors where
 /// the first two meet it). All three are tract plans of the one ONNX file; the unsplit plan is
-/// kept as the definition the split is checked against.
+/// kept as the definition the split is checked against. The pose and joint plans come once with
+/// a symbolic pose count and once for each of [`FIXED_POSE_COUNTS`].
 pub struct Model {
     /// The model's name (file stem).
     pub name: String,
@@ -117,6 +130,7 @@ pub struct Model {
     trunk: Plan,
     poses: Plan,
     joint: Plan,
+    fixed: Vec<Fixed>,
     full: Plan,
 }
 
@@ -263,20 +277,34 @@ impl Model {
         let patch_facts = output_facts(&trunk).map_err(load)?;
         let trunk = trunk.into_optimized().and_then(|m| m.into_runnable()).map_err(load)?;
 
-        let mut poses = fw.model_for_proto_model(&parts.poses).map_err(load)?;
-        let n: TDim = poses.symbols.sym("N").into();
-        poses.set_input_fact(0, f32::fact([1.to_dim(), n, 3.to_dim()]).into()).map_err(load)?;
-        let poses = poses.into_typed().map_err(load)?;
-        let pose_facts = output_facts(&poses).map_err(load)?;
-        let poses = poses.into_optimized().and_then(|m| m.into_runnable()).map_err(load)?;
-
-        let mut joint = fw.model_for_proto_model(&parts.joint).map_err(load)?;
-        let n: TDim = joint.symbols.sym("N").into();
-        for (i, fact) in patch_facts.iter().chain(&pose_facts).enumerate() {
-            joint.set_input_fact(i, with_symbol(fact, &n)).map_err(load)?;
-        }
-        let joint = joint.into_optimized().and_then(|m| m.into_runnable()).map_err(load)?;
-        Ok(Self { name, card, channels, trunk, poses, joint, full })
+        // The pose and joint plans for `n` poses (`None`: symbolic N).
+        let pose_plans = |n: Option<usize>| -> Result<(Plan, Plan), ClassifierError> {
+            let mut poses = fw.model_for_proto_model(&parts.poses).map_err(load)?;
+            let n: TDim = match n {
+                Some(n) => n.to_dim(),
+                None => poses.symbols.sym("N").into(),
+            };
+            poses.set_input_fact(0, f32::fact([1.to_dim(), n.clone(), 3.to_dim()]).into()).map_err(load)?;
+            let poses = poses.into_typed().map_err(load)?;
+            let pose_facts = output_facts(&poses).map_err(load)?;
+            let poses = poses.into_optimized().and_then(|m| m.into_runnable()).map_err(load)?;
+            let mut joint = fw.model_for_proto_model(&parts.joint).map_err(load)?;
+            let n = match n.to_i64() {
+                Ok(_) => n,
+                Err(_) => joint.symbols.sym("N").into(),
+            };
+            for (i, fact) in patch_facts.iter().chain(&pose_facts).enumerate() {
+                joint.set_input_fact(i, with_symbol(fact, &n)).map_err(load)?;
+            }
+            let joint = joint.into_optimized().and_then(|m| m.into_runnable()).map_err(load)?;
+            Ok((poses, joint))
+        };
+        let (poses, joint) = pose_plans(None)?;
+        let fixed = FIXED_POSE_COUNTS
+            .iter()
+            .map(|&n| pose_plans(Some(n)).map(|(poses, joint)| Fixed { n, poses, joint }))
+            .collect::<Result<_, _>>()?;
+        Ok(Self { name, card, channels, trunk, poses, joint, fixed, full })
     }
 
     /// Whether the model reads the IR channel.
@@ -332,8 +360,8 @@ impl Model {
         if poses.is_empty() {
             return Ok(EncodedPoses { values: TVec::new(), len: 0 });
         }
-        let values =
-            self.poses.run(tvec!(self.pose_tensor(poses)?.into())).map_err(|e| self.run_err(format!("{e:#}")))?;
+        let plan = self.fixed.iter().find(|f| f.n == poses.len()).map_or(&self.poses, |f| &f.poses);
+        let values = plan.run(tvec!(self.pose_tensor(poses)?.into())).map_err(|e| self.run_err(format!("{e:#}")))?;
         Ok(EncodedPoses { values, len: poses.len() })
     }
 
@@ -343,7 +371,8 @@ impl Model {
             return Ok(Vec::new());
         }
         let inputs: TVec<TValue> = features.values.iter().chain(&poses.values).cloned().collect();
-        let out = self.joint.run(inputs).map_err(|e| self.run_err(format!("{e:#}")))?;
+        let plan = self.fixed.iter().find(|f| f.n == poses.len).map_or(&self.joint, |f| &f.joint);
+        let out = plan.run(inputs).map_err(|e| self.run_err(format!("{e:#}")))?;
         self.scores(out)
     }
 

@@ -44,20 +44,21 @@ fn split_plans_equal_the_unsplit_graph_and_one_pose_at_a_time() {
     let mut rng = Rng::new(11);
     for name in ["grasp-ir-depth", "grasp-depth"] {
         let m = model(name);
-        for _ in 0..3 {
+        // 300: the symbolic plans; 36 and 900: the fixed-size ones (FIXED_POSE_COUNTS).
+        for n in [300, 36, 900] {
             let patch = random_patch(&mut rng, m.channels.len());
             let refs: Vec<&[f32]> = patch.iter().map(Vec::as_slice).collect();
-            let poses = random_poses(&mut rng, 300);
+            let poses = random_poses(&mut rng, n);
             let shared = m.score(&refs, &poses).unwrap();
             let unsplit = m.score_unsplit(&refs, &poses).unwrap();
-            assert_eq!(shared.len(), 300);
+            assert_eq!(shared.len(), n);
             let spread = shared.iter().fold(0f32, |a, &s| a.max(s)) - shared.iter().fold(1f32, |a, &s| a.min(s));
             assert!(spread > 1e-3, "{name}: scores do not vary, the check would be void");
             for (i, (a, b)) in shared.iter().zip(&unsplit).enumerate() {
                 assert!((a - b).abs() < 1e-4, "{name} pose {i}: split {a} vs unsplit {b}");
             }
             // The naive path: every pose on its own, the trunk re-run each time.
-            for i in (0..300).step_by(37) {
+            for i in (0..n).step_by(37) {
                 let one = m.score_unsplit(&refs, &poses[i..=i]).unwrap()[0];
                 assert!((one - shared[i]).abs() < 1e-4, "{name} pose {i}: alone {one} vs batched {}", shared[i]);
             }
