@@ -149,11 +149,9 @@ pub fn load_images(store: &Store, scene: &SceneInfo) -> Result<SceneImages, Data
     let bad = |detail: String| DatasetError::Scene { scene: scene.id, detail };
     let limits = Limits { max_width: scene.width, max_height: scene.height };
     let raw = store.image(scene.id, "depth_raw")?.ok_or_else(|| bad("no depth".into()))?;
-    let depth = imaging::decode_depth(&raw, scene.depth_scale, limits).map_err(|e| bad(e.to_string()))?;
-    let ir = match store.image(scene.id, "ir_raw")? {
-        Some(b) => Some(imaging::decode_ir(&b, limits).map_err(|e| bad(e.to_string()))?),
-        None => None,
-    };
+    let ir = store.image(scene.id, "ir_raw")?;
+    let (depth, ir) =
+        imaging::decode_depth_ir(&raw, ir.as_deref(), scene.depth_scale, limits).map_err(|e| bad(e.to_string()))?;
     Ok(SceneImages { depth, ir })
 }
 

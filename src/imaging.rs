@@ -287,6 +287,26 @@ pub fn decode_rgb(bytes: &[u8], limits: Limits) -> Result<image::RgbImage, Imagi
     Ok(decode_raster(WHAT, bytes, format, limits)?.to_rgb8())
 }
 
+/// Decodes a depth image and, when given, the IR image taken with it, and checks that they are
+/// the same size: what every entry point (upload, inference, CLI) does with a frame.
+pub fn decode_depth_ir(
+    depth: &[u8],
+    ir: Option<&[u8]>,
+    scale: f64,
+    limits: Limits,
+) -> Result<(DepthImage, Option<IrImage>), ImagingError> {
+    let depth = decode_depth(depth, scale, limits)?;
+    let ir = match ir {
+        Some(bytes) => {
+            let ir = decode_ir(bytes, limits)?;
+            check_same_size("ir", ir.width, ir.height, &depth)?;
+            Some(ir)
+        }
+        None => None,
+    };
+    Ok((depth, ir))
+}
+
 /// Checks that another channel has the depth image's size.
 pub fn check_same_size(what: &'static str, width: u32, height: u32, depth: &DepthImage) -> Result<(), ImagingError> {
     if (width, height) != (depth.width, depth.height) {

@@ -72,14 +72,12 @@ pub fn prepare(input: SceneInput, limits: Limits) -> Result<NewScene, IngestErro
             return Err(IngestError::Field { field, detail: "must be 1–200 printable characters".into() });
         }
     }
-    let depth = imaging::decode_depth(&input.depth, depth_scale, limits)?;
+    let (depth, ir) = imaging::decode_depth_ir(&input.depth, input.ir.as_deref(), depth_scale, limits)?;
     let mut images = vec![
         ("depth_raw".to_string(), depth.to_png16()?),
         ("depth".to_string(), imaging::png_gray8(depth.width, depth.height, depth.to_gray8())?),
     ];
-    if let Some(bytes) = input.ir {
-        let ir = imaging::decode_ir(&bytes, limits)?;
-        imaging::check_same_size("ir", ir.width, ir.height, &depth)?;
+    if let (Some(ir), Some(bytes)) = (ir, input.ir) {
         images.push(("ir".into(), imaging::png_gray8(ir.width, ir.height, ir.to_gray8())?));
         images.push(("ir_raw".into(), bytes));
     }

@@ -533,17 +533,15 @@ fn load_frame(a: &FrameArgs) -> Result<Loaded, String> {
     let model =
         grasplab::classifier::Model::load(&a.models.join(format!("{}.onnx", a.model))).map_err(|e| e.to_string())?;
     let limits = Limits::default();
-    let depth = imaging::decode_depth(&read(&a.depth)?, a.depth_scale, limits)
-        .map_err(|e| format!("{}: {e}", a.depth.display()))?;
-    let ir = match &a.ir {
-        Some(p) => {
-            let ir = imaging::decode_ir(&read(p)?, limits).map_err(|e| format!("{}: {e}", p.display()))?;
-            imaging::check_same_size("ir", ir.width, ir.height, &depth).map_err(|e| e.to_string())?;
-            Some(ir)
-        }
-        None if model.needs_ir() => return Err(format!("model {} reads IR: give --ir", model.name)),
-        None => None,
-    };
+    if model.needs_ir() && a.ir.is_none() {
+        return Err(format!("model {} reads IR: give --ir", model.name));
+    }
+    let ir_bytes = a.ir.as_ref().map(read).transpose()?;
+    let (depth, ir) =
+        imaging::decode_depth_ir(&read(&a.depth)?, ir_bytes.as_deref(), a.depth_scale, limits).map_err(|e| {
+            let ir = a.ir.as_ref().map(|p| format!(", --ir {}", p.display())).unwrap_or_default();
+            format!("{e} (--depth {}{ir})", a.depth.display())
+        })?;
     Ok(Loaded { model, depth, ir, fx: a.fx })
 }
 

@@ -128,16 +128,10 @@ fn decode(f: &Fields, limits: Limits, needs_ir: bool) -> Result<Images, AppError
         .ok_or_else(|| AppError::invalid("depth", "the field depth (16-bit PNG or .npy) is required"))?;
     let scale = crate::ingest::positive("depth_scale", f.depth_scale, DEFAULT_DEPTH_SCALE)?;
     let fx = crate::ingest::positive("fx", f.fx, DEFAULT_FX)?;
-    let depth = imaging::decode_depth(depth_bytes, scale, limits)?;
-    let ir = match &f.ir {
-        Some(b) => {
-            let ir = imaging::decode_ir(b, limits)?;
-            imaging::check_same_size("ir", ir.width, ir.height, &depth)?;
-            Some(ir)
-        }
-        None if needs_ir => return Err(AppError::invalid("ir", "this model reads IR: the field ir is required")),
-        None => None,
-    };
+    if needs_ir && f.ir.is_none() {
+        return Err(AppError::invalid("ir", "this model reads IR: the field ir is required"));
+    }
+    let (depth, ir) = imaging::decode_depth_ir(depth_bytes, f.ir.as_deref(), scale, limits)?;
     Ok(Images { depth, ir, fx })
 }
 
