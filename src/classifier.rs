@@ -277,22 +277,17 @@ impl Model {
         let patch_facts = output_facts(&trunk).map_err(load)?;
         let trunk = trunk.into_optimized().and_then(|m| m.into_runnable()).map_err(load)?;
 
-        // The pose and joint plans for `n` poses (`None`: symbolic N).
-        let pose_plans = |n: Option<usize>| -> Result<(Plan, Plan), ClassifierError> {
+        // The pose and joint plans for `count` poses (`None`: symbolic N in each graph's symbols).
+        let pose_plans = |count: Option<usize>| -> Result<(Plan, Plan), ClassifierError> {
+            let dim = |symbols: &SymbolScope| -> TDim { count.map_or_else(|| symbols.sym("N").into(), |n| n.to_dim()) };
             let mut poses = fw.model_for_proto_model(&parts.poses).map_err(load)?;
-            let n: TDim = match n {
-                Some(n) => n.to_dim(),
-                None => poses.symbols.sym("N").into(),
-            };
-            poses.set_input_fact(0, f32::fact([1.to_dim(), n.clone(), 3.to_dim()]).into()).map_err(load)?;
+            let n = dim(&poses.symbols);
+            poses.set_input_fact(0, f32::fact([1.to_dim(), n, 3.to_dim()]).into()).map_err(load)?;
             let poses = poses.into_typed().map_err(load)?;
             let pose_facts = output_facts(&poses).map_err(load)?;
             let poses = poses.into_optimized().and_then(|m| m.into_runnable()).map_err(load)?;
             let mut joint = fw.model_for_proto_model(&parts.joint).map_err(load)?;
-            let n = match n.to_i64() {
-                Ok(_) => n,
-                Err(_) => joint.symbols.sym("N").into(),
-            };
+            let n = dim(&joint.symbols);
             for (i, fact) in patch_facts.iter().chain(&pose_facts).enumerate() {
                 joint.set_input_fact(i, with_symbol(fact, &n)).map_err(load)?;
             }
@@ -310,6 +305,11 @@ impl Model {
     /// Whether the model reads the IR channel.
     pub fn needs_ir(&self) -> bool {
         self.channels.iter().any(|c| c == "ir")
+    }
+
+    /// The fixed-size plans for `n` poses, if `n` is one of [`FIXED_POSE_COUNTS`].
+    fn fixed(&self, n: usize) -> Option<&Fixed> {
+        self.fixed.iter().find(|f| f.n == n)
     }
 
     fn run_err(&self, detail: String) -> ClassifierError {
@@ -360,7 +360,7 @@ impl Model {
         if poses.is_empty() {
             return Ok(EncodedPoses { values: TVec::new(), len: 0 });
         }
-        let plan = self.fixed.iter().find(|f| f.n == poses.len()).map_or(&self.poses, |f| &f.poses);
+        let plan = self.fixed(poses.len()).map_or(&self.poses, |f| &f.poses);
         let values = plan.run(tvec!(self.pose_tensor(poses)?.into())).map_err(|e| self.run_err(format!("{e:#}")))?;
         Ok(EncodedPoses { values, len: poses.len() })
     }
@@ -371,7 +371,7 @@ impl Model {
             return Ok(Vec::new());
         }
         let inputs: TVec<TValue> = features.values.iter().chain(&poses.values).cloned().collect();
-        let plan = self.fixed.iter().find(|f| f.n == poses.len).map_or(&self.joint, |f| &f.joint);
+        let plan = self.fixed(poses.len).map_or(&self.joint, |f| &f.joint);
         let out = plan.run(inputs).map_err(|e| self.run_err(format!("{e:#}")))?;
         self.scores(out)
     }

@@ -226,7 +226,8 @@ pub fn background_class(
     if inside.peek().is_some() {
         return inside.any(|l| poses::pose_class(l.class == LabelClass::Positive, l.rect.grasp_orientation(), theta));
     }
-    crate::evaluate::graspable_near(clean, gt, x, y, theta, 2.0, 10.0)
+    use crate::evaluate::{GRASPABLE_WITHIN_DEG, GRASPABLE_WITHIN_PX, graspable_near};
+    graspable_near(clean, gt, x, y, theta, GRASPABLE_WITHIN_PX, GRASPABLE_WITHIN_DEG)
 }
 
 /// `opts.background` patches of one scene (module docs): centres uniform over the image, each
@@ -431,7 +432,7 @@ pub fn export(
         "pose_rule": "3 px grid inside the label x pi/18 angles; positive iff the label is positive and |theta - orientation| <= pi/12 (mod pi)",
         "max_poses_per_patch": opts.max_poses,
         "background_per_train_scene": opts.background,
-        "background_rule": "patch_class 2: centre uniform over the image, poses uniform over the patch at k*pi/36, positive iff SPEC §3 ground truth on the noise-free depth at the nearest pixel",
+        "background_rule": "patch_class 2 (training split only): centre uniform over the image, poses uniform over the patch at k*pi/36; a pose inside labels takes their pose_rule class, any other is positive iff SPEC §3 ground truth on the noise-free depth is positive within 2 px and 10 degrees",
         "patches_per_label": {"positive": opts.per_positive, "negative": opts.per_negative},
         "gripper": opts.gripper,
         "seed": opts.seed,

@@ -200,6 +200,12 @@ impl GraspQuality {
     }
 }
 
+/// The tolerance of "truly graspable" in multigrasp's quality measure (issue: within 2 px and
+/// 10°), also what background training patches are classed by (`dataset`).
+pub const GRASPABLE_WITHIN_PX: f64 = 2.0;
+/// See [`GRASPABLE_WITHIN_PX`].
+pub const GRASPABLE_WITHIN_DEG: f64 = 10.0;
+
 /// Whether a grasp is truly graspable: some pixel within `px` pixels and some angle within
 /// `deg` degrees (1° steps) is positive under SPEC §3 on `clean` (the noise-free depth).
 pub fn truly_graspable(
@@ -271,7 +277,11 @@ pub fn multigrasp_quality(
             let found = crate::multigrasp::run(model, &frame, &params)
                 .map_err(|e| DatasetError::Scene { scene: id, detail: e.to_string() })?;
             q.returned += found.grasps.len();
-            q.graspable += found.grasps.par_iter().filter(|g| truly_graspable(&clean, &gt, g, 2.0, 10.0)).count();
+            q.graspable += found
+                .grasps
+                .par_iter()
+                .filter(|g| truly_graspable(&clean, &gt, g, GRASPABLE_WITHIN_PX, GRASPABLE_WITHIN_DEG))
+                .count();
         }
     }
     Ok(out)

@@ -517,6 +517,8 @@ pub fn npy_bytes(descr: &str, shape: &[usize], data: &[u8]) -> Vec<u8> {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+
     #[test]
     fn a_npy_header_with_a_multibyte_value_is_refused_not_sliced() {
         // Found by `cargo fuzz run decode_images`: it used to panic on a char boundary.
@@ -529,8 +531,6 @@ mod tests {
         assert!(decode_depth(bytes, 0.001, Limits::default()).is_err());
         assert!(read_npy_f32(bytes).is_err());
     }
-
-    use super::*;
 
     fn gray16_png(w: u32, h: u32, v: u16) -> Vec<u8> {
         DepthImage::new(w, h, vec![v; (w * h) as usize], 0.001).to_png16().unwrap()
