@@ -2,7 +2,7 @@
 //!
 //! - `multigrasp/640x480`: SPEC §8 in full, 165 patches × 900 poses plus 36 re-evaluated angles
 //!   per patch with positives (issue target: ≤ 300 ms p50 on the 2-core development machine).
-//! - `classify/900-poses-one-patch`: `classifier::classify` as `POST /classify` runs it, on 900
+//! - `classify/900-poses-one-patch`: `scoring::classify` as `POST /classify` runs it, on 900
 //!   poses sharing one patch cut from the image (SPEC §5): the trunk once (target: ≤ 5 ms).
 //! - `parts/*`: the pieces — patch extraction, trunk, head over 900 poses.
 //!
@@ -11,15 +11,17 @@
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use grasplab::classifier::{self, Frame, Model};
+use grasplab::classifier::Model;
 use grasplab::geometry::GraspPose;
 use grasplab::gripper::Gripper;
 use grasplab::multigrasp::{self, Params, grid_poses};
+use grasplab::patch::Shot;
+use grasplab::scoring::{self, patch_for};
 use grasplab::synth::{SynthParams, render};
 
 fn bench(c: &mut Criterion) {
     let scene = render(2017, &SynthParams::default());
-    let frame = Frame { depth: &scene.depth, ir: Some(&scene.ir), fx: scene.fx, gripper: Gripper::default() };
+    let shot = Shot { depth: &scene.depth, ir: Some(&scene.ir), fx: scene.fx, gripper: Gripper::default() };
     // GRASPLAB_BENCH_MODELS points at another models folder, e.g. a re-export to compare.
     let models = std::env::var_os("GRASPLAB_BENCH_MODELS")
         .map(std::path::PathBuf::from)
@@ -30,20 +32,19 @@ fn bench(c: &mut Criterion) {
         let mut g = c.benchmark_group(name);
         g.sample_size(20);
         g.bench_function("multigrasp/640x480", |b| {
-            b.iter(|| multigrasp::run(&model, &frame, &Params::default()).expect("multigrasp"))
+            b.iter(|| multigrasp::run(&model, &shot, &Params::default()).expect("multigrasp"))
         });
-        let crop = frame.crop_at(320.0, 240.0).expect("depth");
+        let crop = shot.crop_at(320.0, 240.0).expect("depth");
         // What `POST /classify` runs for 900 poses that share one patch (one centre, 900 angles):
         // the trunk and the encoding side by side, then the joint part.
         let image_poses: Vec<GraspPose> = (0..900)
             .map(|k| GraspPose { x: 320.0, y: 240.0, theta: k as f64 * std::f64::consts::PI / 900.0 })
             .collect();
         g.bench_function("classify/900-poses-one-patch", |b| {
-            b.iter(|| classifier::classify(&model, &frame, &image_poses).expect("classify"))
+            b.iter(|| scoring::classify(&model, &shot, &image_poses).expect("classify"))
         });
-        g.bench_function("parts/extract-patch", |b| b.iter(|| model.channels_for(&frame, &crop).expect("patch")));
-        let channels = model.channels_for(&frame, &crop).expect("patch");
-        let refs: Vec<&[f32]> = channels.iter().map(Vec::as_slice).collect();
+        g.bench_function("parts/extract-patch", |b| b.iter(|| patch_for(&model, &shot, &crop).expect("patch")));
+        let refs = patch_for(&model, &shot, &crop).expect("patch");
         g.bench_function("parts/trunk", |b| b.iter(|| model.features(&refs).expect("trunk")));
         let features = model.features(&refs).expect("trunk");
         g.bench_function("parts/head-900", |b| b.iter(|| model.score_features(&features, &grid).expect("head")));

@@ -1,4 +1,4 @@
-//! Export of training data from a store's labelled scenes (SPEC §5; ARCHITECTURE: `dataset`).
+//! Export of training data from a store's labelled scenes (SPEC §5).
 //!
 //! # Format (numpy reads it without custom code)
 //! `OUT/index.json` describes the export; `OUT/train/` and `OUT/val/` each hold:
@@ -32,12 +32,13 @@ use rayon::prelude::*;
 use serde_json::json;
 
 use crate::gripper::Gripper;
-use crate::imaging::{self, DepthImage, IrImage, Limits};
+use crate::ground_truth::{self, GRASPABLE_WITHIN_DEG, GRASPABLE_WITHIN_PX, graspable_near};
+use crate::imaging::{self, DepthImage};
 use crate::labels::{Label, LabelClass};
 use crate::patch::{self, INPUT_SIZE};
 use crate::poses;
 use crate::rng::Rng;
-use crate::store::{SceneInfo, Store, StoreError};
+use crate::store::{SceneImages, SceneInfo, Store, StoreError};
 
 /// Export settings.
 #[derive(Debug, Clone)]
@@ -86,14 +87,6 @@ pub enum DatasetError {
         /// The cause.
         source: std::io::Error,
     },
-    /// A stored image could not be decoded.
-    #[error("scene {scene}: {detail}")]
-    Scene {
-        /// The scene.
-        scene: i64,
-        /// What failed.
-        detail: String,
-    },
     /// Nothing to export.
     #[error("the store has no labelled scene")]
     Empty,
@@ -134,34 +127,6 @@ pub struct Sample {
     pub pixels: Vec<u8>,
     /// `(x, y, θ, success)`.
     pub poses: Vec<(f32, f32, f32, u8)>,
-}
-
-/// The images of a scene the export needs.
-pub struct SceneImages {
-    /// Depth.
-    pub depth: DepthImage,
-    /// IR, if the scene has it.
-    pub ir: Option<IrImage>,
-}
-
-/// Loads a scene's depth and IR from the store.
-pub fn load_images(store: &Store, scene: &SceneInfo) -> Result<SceneImages, DatasetError> {
-    let bad = |detail: String| DatasetError::Scene { scene: scene.id, detail };
-    let limits = Limits { max_width: scene.width, max_height: scene.height };
-    let raw = store.image(scene.id, "depth_raw")?.ok_or_else(|| bad("no depth".into()))?;
-    let ir = store.image(scene.id, "ir_raw")?;
-    let (depth, ir) =
-        imaging::decode_depth_ir(&raw, ir.as_deref(), scene.depth_scale, limits).map_err(|e| bad(e.to_string()))?;
-    Ok(SceneImages { depth, ir })
-}
-
-/// The noise-free depth of a scene, if it has one (synthetic scenes).
-pub fn load_clean(store: &Store, scene: &SceneInfo) -> Result<Option<DepthImage>, DatasetError> {
-    let Some(png) = store.image(scene.id, "depth_clean")? else { return Ok(None) };
-    let limits = Limits { max_width: scene.width, max_height: scene.height };
-    imaging::decode_depth(&png, scene.depth_scale, limits)
-        .map(Some)
-        .map_err(|e| DatasetError::Scene { scene: scene.id, detail: e.to_string() })
 }
 
 /// The training samples of one label (SPEC §5): random patches sized from the depth at the
@@ -216,7 +181,7 @@ fn patch_pixels(images: &SceneImages, crop: &patch::Crop) -> Vec<u8> {
 /// where it lies inside labels, else exact ground truth within 2 px and 10°.
 pub fn background_class(
     clean: &DepthImage,
-    gt: &crate::ground_truth::Params,
+    gt: &ground_truth::Params,
     labels: &[Label],
     x: f64,
     y: f64,
@@ -226,7 +191,6 @@ pub fn background_class(
     if inside.peek().is_some() {
         return inside.any(|l| poses::pose_class(l.class == LabelClass::Positive, l.rect.grasp_orientation(), theta));
     }
-    use crate::evaluate::{GRASPABLE_WITHIN_DEG, GRASPABLE_WITHIN_PX, graspable_near};
     graspable_near(clean, gt, x, y, theta, GRASPABLE_WITHIN_PX, GRASPABLE_WITHIN_DEG)
 }
 
@@ -244,7 +208,7 @@ pub fn background_samples(
     rng: &mut Rng,
 ) -> Vec<Sample> {
     let (w, h) = (images.depth.width, images.depth.height);
-    let gt = crate::ground_truth::Params { gripper: opts.gripper, fx, ..Default::default() };
+    let gt = ground_truth::Params { gripper: opts.gripper, fx, ..Default::default() };
     let mut out = Vec::with_capacity(opts.background.min(1024));
     // Centres on holes in the depth are skipped; a bounded number of tries keeps a scene
     // with little depth from looping.
@@ -397,7 +361,7 @@ pub fn export(
         let results: Vec<Result<Vec<Sample>, DatasetError>> = chunk
             .par_iter()
             .map(|scene| {
-                let images = load_images(store, scene)?;
+                let images = store.scene_images(scene)?;
                 let (_, labels) = store.labels(scene.id)?;
                 let mut rng = Rng::new(opts.seed ^ (scene.id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
                 let mut samples: Vec<Sample> = labels
@@ -406,7 +370,7 @@ pub fn export(
                     .collect();
                 let labels: Vec<Label> = labels.into_iter().map(|(_, l)| l).collect();
                 let background = opts.background > 0 && !val_ids.contains(&scene.id);
-                if let Some(clean) = if background { load_clean(store, scene)? } else { None } {
+                if let Some(clean) = if background { store.clean_depth(scene)? } else { None } {
                     // Its own stream, so the label patches stay those of an export without background.
                     let mut bg_rng = Rng::new(rng.next_u64() ^ 0xB4C6_0000);
                     samples.extend(background_samples(&images, &clean, &labels, scene.fx, scene.id, opts, &mut bg_rng));
@@ -469,7 +433,7 @@ mod tests {
             if !outside(x, y) {
                 continue;
             }
-            let truth = crate::evaluate::graspable_near(&scene.clean_depth, &gt, x, y, t, 2.0, 10.0);
+            let truth = graspable_near(&scene.clean_depth, &gt, x, y, t, 2.0, 10.0);
             assert_eq!(class(x, y, t), truth);
             if truth { seen_pos += 1 } else { seen_neg += 1 }
         }

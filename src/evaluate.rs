@@ -5,14 +5,39 @@ use std::fmt::Write as _;
 
 use rayon::prelude::*;
 
-use crate::classifier::Model;
-use crate::dataset::{self, DatasetError, Options, Sample};
+use crate::classifier::{ClassifierError, Model, PatchPose};
+use crate::dataset::{self, Options, Sample};
 use crate::geometry::angle_diff;
+use crate::gripper::Gripper;
+use crate::ground_truth::{self, GRASPABLE_WITHIN_DEG, GRASPABLE_WITHIN_PX, graspable_near};
+use crate::multigrasp;
+use crate::patch::{Channel, INPUT_SIZE, Shot};
 use crate::rng::Rng;
-use crate::store::Store;
+use crate::scoring::ScoringError;
+use crate::store::{Store, StoreError};
+
+/// Why an evaluation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// Reading the store failed.
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    /// The model failed on a scene.
+    #[error("scene {scene}: {source}")]
+    Model {
+        /// The scene.
+        scene: i64,
+        /// The failure.
+        source: ScoringError,
+    },
+}
 
 /// Thresholds on the success probability (SPEC §7).
 pub const THRESHOLDS: [f64; 3] = [0.5, 0.7, 0.9];
+
+/// The multigrasp thresholds its quality is measured at: the default and the stricter one
+/// SPEC §8 names.
+pub const MULTIGRASP_THRESHOLDS: [f64; 2] = [0.5, 0.7];
 
 /// Counts at one threshold.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
@@ -72,35 +97,41 @@ pub struct Report {
 pub const THESIS_AT_09: [(&str, [f64; 5]); 2] =
     [("grasp-ir-depth", [0.65, 0.84, 0.90, 30.0, 0.97]), ("grasp-depth", [0.61, 0.57, 0.88, 29.0, 0.99])];
 
-/// Scores every pose of a sample, handing the model the channels it reads.
-fn score_sample(model: &Model, s: &Sample) -> Result<Vec<f32>, crate::classifier::ClassifierError> {
-    let size = crate::patch::INPUT_SIZE * crate::patch::INPUT_SIZE;
-    let ir: Vec<f32> = s.pixels[..size].iter().map(|&v| v as f32).collect();
-    let depth: Vec<f32> = s.pixels[size..].iter().map(|&v| v as f32).collect();
-    let channels: Vec<&[f32]> =
-        model.channels.iter().map(|c| if c == "ir" { ir.as_slice() } else { depth.as_slice() }).collect();
-    let poses: Vec<(f32, f32, f32)> = s.poses.iter().map(|&(x, y, t, _)| (x, y, t)).collect();
-    model.score(&channels, &poses)
+/// Scores every pose of a sample, handing the model the channels it reads (a sample stores
+/// IR then depth).
+fn score_sample(model: &Model, s: &Sample) -> Result<Vec<f32>, ClassifierError> {
+    let size = INPUT_SIZE * INPUT_SIZE;
+    let (ir, depth) = s.pixels.split_at(size);
+    let patch: Vec<f32> = model
+        .channels
+        .iter()
+        .flat_map(|c| match c {
+            Channel::Ir => ir,
+            Channel::Depth => depth,
+        })
+        .map(|&v| v as f32)
+        .collect();
+    let poses: Vec<PatchPose> = s.poses.iter().map(|&(x, y, t, _)| (x, y, t)).collect();
+    model.score(&patch, &poses)
 }
 
 /// Evaluates `model` on the given scenes of `store`, with every grid pose of every patch.
-pub fn evaluate(store: &Store, model: &Model, scene_ids: &[i64], opts: &Options) -> Result<Report, DatasetError> {
+pub fn evaluate(store: &Store, model: &Model, scene_ids: &[i64], opts: &Options) -> Result<Report, EvalError> {
     let mut report = Report { scenes: scene_ids.to_vec(), ..Default::default() };
     let opts = Options { max_poses: usize::MAX, ..opts.clone() };
     for &id in scene_ids {
         let scene = store.scene(id)?;
-        let images = dataset::load_images(store, &scene)?;
+        let images = store.scene_images(&scene)?;
         let (_, labels) = store.labels(id)?;
         let mut rng = Rng::new(opts.seed ^ (id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0xE7A1);
         let samples: Vec<Sample> = labels
             .iter()
             .flat_map(|(_, l)| dataset::label_samples(&images, scene.fx, id, l, &opts, &mut rng))
             .collect();
-        let counted: Vec<Result<(bool, [Counts; 3]), DatasetError>> = samples
+        let counted: Vec<Result<(bool, [Counts; 3]), EvalError>> = samples
             .par_iter()
             .map(|s| {
-                let probs =
-                    score_sample(model, s).map_err(|e| DatasetError::Scene { scene: id, detail: e.to_string() })?;
+                let probs = score_sample(model, s).map_err(|e| EvalError::Model { scene: id, source: e.into() })?;
                 let orientation = s.label.grasp_orientation();
                 let mut c = [Counts::default(); 3];
                 for (k, &t) in THRESHOLDS.iter().enumerate() {
@@ -200,87 +231,32 @@ impl GraspQuality {
     }
 }
 
-/// The tolerance of "truly graspable" in multigrasp's quality measure (issue: within 2 px and
-/// 10°), also what background training patches are classed by (`dataset`).
-pub const GRASPABLE_WITHIN_PX: f64 = 2.0;
-/// See [`GRASPABLE_WITHIN_PX`].
-pub const GRASPABLE_WITHIN_DEG: f64 = 10.0;
-
-/// Whether a grasp is truly graspable: some pixel within `px` pixels and some angle within
-/// `deg` degrees (1° steps) is positive under SPEC §3 on `clean` (the noise-free depth).
-pub fn truly_graspable(
-    clean: &crate::imaging::DepthImage,
-    params: &crate::ground_truth::Params,
-    g: &crate::multigrasp::Grasp,
-    px: f64,
-    deg: f64,
-) -> bool {
-    graspable_near(clean, params, g.x, g.y, g.theta, px, deg)
-}
-
-/// Whether the pose `(x, y, θ)` in image pixels is positive under SPEC §3 on `clean` at some
-/// pixel within `px` pixels and some angle within `deg` degrees (1° steps).
-pub fn graspable_near(
-    clean: &crate::imaging::DepthImage,
-    params: &crate::ground_truth::Params,
-    gx: f64,
-    gy: f64,
-    gtheta: f64,
-    px: f64,
-    deg: f64,
-) -> bool {
-    let r = px.ceil() as i64;
-    let (cx, cy) = (gx.round() as i64, gy.round() as i64);
-    let steps = deg.floor() as i64;
-    for dy in -r..=r {
-        for dx in -r..=r {
-            let (x, y) = (cx + dx, cy + dy);
-            let near = ((x as f64 - gx).powi(2) + (y as f64 - gy).powi(2)).sqrt() <= px;
-            if !near || x < 0 || y < 0 || x >= clean.width as i64 || y >= clean.height as i64 {
-                continue;
-            }
-            for k in -steps..=steps {
-                let theta = gtheta + (k as f64).to_radians();
-                if crate::ground_truth::pose_positive(clean, params, x as u32, y as u32, theta) {
-                    return true;
-                }
-            }
-        }
-    }
-    false
-}
-
 /// Multigrasp's quality against exact geometry (issue: within 2 px and 10°): on each scene that
 /// has a noise-free depth (`depth_clean`, synthetic scenes), runs multigrasp at each threshold
-/// and checks every returned grasp with [`truly_graspable`].
+/// and checks every returned grasp with [`graspable_near`].
 pub fn multigrasp_quality(
     store: &Store,
     model: &Model,
     scene_ids: &[i64],
     thresholds: &[f64],
-) -> Result<Vec<GraspQuality>, DatasetError> {
+) -> Result<Vec<GraspQuality>, EvalError> {
     let mut out: Vec<GraspQuality> =
         thresholds.iter().map(|&t| GraspQuality { threshold: t, ..Default::default() }).collect();
     for &id in scene_ids {
         let info = store.scene(id)?;
-        let Some(clean) = dataset::load_clean(store, &info)? else { continue };
-        let images = dataset::load_images(store, &info)?;
-        let frame = crate::classifier::Frame {
-            depth: &images.depth,
-            ir: images.ir.as_ref(),
-            fx: info.fx,
-            gripper: crate::gripper::Gripper::default(),
-        };
-        let gt = crate::ground_truth::Params { fx: info.fx, ..Default::default() };
+        let Some(clean) = store.clean_depth(&info)? else { continue };
+        let images = store.scene_images(&info)?;
+        let shot = Shot { depth: &images.depth, ir: images.ir.as_ref(), fx: info.fx, gripper: Gripper::default() };
+        let gt = ground_truth::Params { fx: info.fx, ..Default::default() };
         for q in out.iter_mut() {
-            let params = crate::multigrasp::Params { threshold: q.threshold as f32, ..Default::default() };
-            let found = crate::multigrasp::run(model, &frame, &params)
-                .map_err(|e| DatasetError::Scene { scene: id, detail: e.to_string() })?;
+            let params = multigrasp::Params { threshold: q.threshold as f32, ..Default::default() };
+            let found =
+                multigrasp::run(model, &shot, &params).map_err(|e| EvalError::Model { scene: id, source: e })?;
             q.returned += found.grasps.len();
             q.graspable += found
                 .grasps
                 .par_iter()
-                .filter(|g| truly_graspable(&clean, &gt, g, GRASPABLE_WITHIN_PX, GRASPABLE_WITHIN_DEG))
+                .filter(|g| graspable_near(&clean, &gt, g.x, g.y, g.theta, GRASPABLE_WITHIN_PX, GRASPABLE_WITHIN_DEG))
                 .count();
         }
     }

@@ -48,16 +48,6 @@ impl GraspPose {
     pub fn new(x: f64, y: f64, theta: f64) -> Self {
         Self { x, y, theta: normalize_angle(theta) }
     }
-
-    /// The closing axis `u = (cos θ, sin θ)`.
-    pub fn closing_axis(&self) -> (f64, f64) {
-        (self.theta.cos(), self.theta.sin())
-    }
-
-    /// The jaw axis `v = (−sin θ, cos θ)`.
-    pub fn jaw_axis(&self) -> (f64, f64) {
-        (-self.theta.sin(), self.theta.cos())
-    }
 }
 
 /// A rotated rectangle given by its four corners in order (SPEC §4).

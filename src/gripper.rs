@@ -17,9 +17,16 @@ pub struct Gripper {
     pub stroke: f64,
 }
 
+impl Gripper {
+    /// The thesis's gripper (SPEC §2): `d` 0.02 m, `w` 0.02 m, `t` 0.005 m, `ε` 0.01 m, stroke
+    /// 0.04 m. The one place these lengths are written.
+    pub const DEFAULT: Self =
+        Self { plate_distance: 0.02, plate_width: 0.02, plate_thickness: 0.005, epsilon: 0.01, stroke: 0.04 };
+}
+
 impl Default for Gripper {
     fn default() -> Self {
-        Self { plate_distance: 0.02, plate_width: 0.02, plate_thickness: 0.005, epsilon: 0.01, stroke: 0.04 }
+        Self::DEFAULT
     }
 }
 

@@ -406,6 +406,36 @@ pub fn pose_positive(depth: &DepthImage, params: &Params, x: u32, y: u32, theta:
     })
 }
 
+/// The tolerance of "truly graspable" (SPEC §9): within 2 px and 10° of a positive pose. The
+/// quality measures use it, and so do the training poses classed by exact geometry.
+pub const GRASPABLE_WITHIN_PX: f64 = 2.0;
+/// See [`GRASPABLE_WITHIN_PX`].
+pub const GRASPABLE_WITHIN_DEG: f64 = 10.0;
+
+/// Whether the pose `(x, y, θ)` in image pixels is positive under SPEC §3 on `depth` at some
+/// pixel within `px` pixels and some angle within `deg` degrees (1° steps).
+pub fn graspable_near(depth: &DepthImage, params: &Params, gx: f64, gy: f64, gtheta: f64, px: f64, deg: f64) -> bool {
+    let r = px.ceil() as i64;
+    let (cx, cy) = (gx.round() as i64, gy.round() as i64);
+    let steps = deg.floor() as i64;
+    for dy in -r..=r {
+        for dx in -r..=r {
+            let (x, y) = (cx + dx, cy + dy);
+            let near = ((x as f64 - gx).powi(2) + (y as f64 - gy).powi(2)).sqrt() <= px;
+            if !near || x < 0 || y < 0 || x >= depth.width as i64 || y >= depth.height as i64 {
+                continue;
+            }
+            for k in -steps..=steps {
+                let theta = gtheta + (k as f64).to_radians();
+                if pose_positive(depth, params, x as u32, y as u32, theta) {
+                    return true;
+                }
+            }
+        }
+    }
+    false
+}
+
 /// Runs the processor (SPEC §3). With `with_angles` it also records every positive angle of
 /// every pixel; without, it stops at a pixel's first positive angle.
 pub fn compute(depth: &DepthImage, params: &Params, with_angles: bool) -> Result<GroundTruth, GroundTruthError> {

@@ -15,9 +15,19 @@ pub struct Limits {
     pub max_height: u32,
 }
 
+/// The largest accepted width or height by default, in pixels.
+pub const DEFAULT_MAX_SIZE: u32 = 4096;
+
+impl Limits {
+    /// Square limits: at most `size` pixels on each side.
+    pub const fn square(size: u32) -> Self {
+        Self { max_width: size, max_height: size }
+    }
+}
+
 impl Default for Limits {
     fn default() -> Self {
-        Self { max_width: 4096, max_height: 4096 }
+        Self::square(DEFAULT_MAX_SIZE)
     }
 }
 

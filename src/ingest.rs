@@ -1,13 +1,14 @@
 //! Turning uploaded or imported files into a stored scene, and computing its ground truth.
 //!
 //! Shared by the HTTP upload, `grasplab import` and the demo seeding, so every path
-//! validates the same way.
+//! validates the same way. It knows nothing of where scenes come from (synthetic scenes reach
+//! it as a [`SceneInput`] like any upload, see `demo`).
 
 use crate::camera::{DEFAULT_DEPTH_SCALE, DEFAULT_FX};
 use crate::ground_truth::{self, Params};
 use crate::imaging::{self, ImagingError, Limits};
 use crate::labels::Label;
-use crate::store::{NewScene, Store, StoreError};
+use crate::store::{ImageKind, NewScene, Store, StoreError};
 
 /// The raw files and metadata of one scene.
 #[derive(Debug, Clone, Default)]
@@ -74,22 +75,22 @@ pub fn prepare(input: SceneInput, limits: Limits) -> Result<NewScene, IngestErro
     }
     let (depth, ir) = imaging::decode_depth_ir(&input.depth, input.ir.as_deref(), depth_scale, limits)?;
     let mut images = vec![
-        ("depth_raw".to_string(), depth.to_png16()?),
-        ("depth".to_string(), imaging::png_gray8(depth.width, depth.height, depth.to_gray8())?),
+        (ImageKind::DepthRaw, depth.to_png16()?),
+        (ImageKind::Depth, imaging::png_gray8(depth.width, depth.height, depth.to_gray8())?),
     ];
     if let (Some(ir), Some(bytes)) = (ir, input.ir) {
-        images.push(("ir".into(), imaging::png_gray8(ir.width, ir.height, ir.to_gray8())?));
-        images.push(("ir_raw".into(), bytes));
+        images.push((ImageKind::Ir, imaging::png_gray8(ir.width, ir.height, ir.to_gray8())?));
+        images.push((ImageKind::IrRaw, bytes));
     }
     if let Some(bytes) = input.clean_depth {
         let clean = imaging::decode_depth(&bytes, depth_scale, limits)?;
         imaging::check_same_size("depth_clean", clean.width, clean.height, &depth)?;
-        images.push(("depth_clean".into(), clean.to_png16()?));
+        images.push((ImageKind::DepthClean, clean.to_png16()?));
     }
     if let Some(bytes) = input.rgb {
         let rgb = imaging::decode_rgb(&bytes, limits)?;
         imaging::check_same_size("rgb", rgb.width(), rgb.height(), &depth)?;
-        images.push(("rgb".into(), imaging::png_rgb8(rgb)?));
+        images.push((ImageKind::Rgb, imaging::png_rgb8(rgb)?));
     }
     Ok(NewScene {
         name,
@@ -107,44 +108,23 @@ pub fn prepare(input: SceneInput, limits: Limits) -> Result<NewScene, IngestErro
 /// scene's fx; a failure is recorded on the scene, not lost.
 pub fn run_ground_truth(store: &Store, id: i64) -> Result<(), StoreError> {
     let scene = store.scene(id)?;
-    let raw = store.image(id, "depth_raw")?.ok_or_else(|| StoreError::Corrupt(format!("scene {id} has no depth")))?;
+    let depth = store.depth(&scene);
     let outcome = (|| -> Result<_, String> {
-        let limits = Limits { max_width: scene.width, max_height: scene.height };
-        let depth = imaging::decode_depth(&raw, scene.depth_scale, limits).map_err(|e| e.to_string())?;
+        let depth = depth.map_err(|e| e.to_string())?;
         let params = Params { fx: scene.fx, ..Params::default() };
         let gt = ground_truth::compute(&depth, &params, false).map_err(|e| e.to_string())?;
         let mask = imaging::png_gray8(gt.width, gt.height, gt.mask_u8()).map_err(|e| e.to_string())?;
         let overlay = imaging::png_rgb8(imaging::overlay(&depth, &gt.mask)).map_err(|e| e.to_string())?;
-        Ok((vec![("mask".to_string(), mask), ("gt".to_string(), overlay)], gt.count() as i64))
+        Ok((vec![(ImageKind::Mask, mask), (ImageKind::Gt, overlay)], gt.count() as i64))
     })();
     store.set_ground_truth(id, outcome)
 }
 
-/// The upload of a rendered synthetic scene (images encoded, labels included).
-pub fn synth_input(scene: &crate::synth::SynthScene, name: &str, folder: &str) -> Result<SceneInput, IngestError> {
-    Ok(SceneInput {
-        name: Some(name.into()),
-        folder: Some(folder.into()),
-        depth: scene.depth.to_png16()?,
-        ir: Some(imaging::png_gray8(scene.ir.width, scene.ir.height, scene.ir.to_gray8())?),
-        rgb: Some(imaging::png_rgb8(scene.rgb.clone())?),
-        depth_scale: Some(scene.depth_scale),
-        fx: Some(scene.fx),
-        labels: scene.labels.clone(),
-        clean_depth: Some(scene.clean_depth.to_png16()?),
-    })
-}
-
-/// The seed of the built-in demo scenes.
-pub const DEMO_SEED: u64 = 2017;
-/// How many demo scenes a new data folder gets.
-pub const DEMO_SCENES: usize = 12;
-
-/// Renders and stores demo scene `index` in the folder `demo`; returns its id.
-pub fn insert_demo_scene(store: &Store, index: usize) -> Result<i64, IngestError> {
-    let params = crate::synth::SynthParams::default();
-    let scene = crate::synth::render(crate::synth::scene_seed(DEMO_SEED, index), &params);
-    let input = synth_input(&scene, &format!("bin-{:02}", index + 1), "demo")?;
-    let new = prepare(input, Limits::default())?;
-    Ok(store.insert_scene(&new)?.id)
+/// Scenes a new, empty store is seeded with, produced one at a time (the server's demo,
+/// see `demo`): storage takes them like any upload and knows nothing of how they are made.
+pub trait SceneSource: Send + Sync {
+    /// How many scenes there are.
+    fn count(&self) -> usize;
+    /// Scene `index` (below [`SceneSource::count`]), ready for [`prepare`].
+    fn scene(&self, index: usize) -> Result<SceneInput, IngestError>;
 }

@@ -9,10 +9,11 @@
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::classifier::{ClassifierError, EncodedPoses, Frame, Model};
+use crate::classifier::{ClassifierError, EncodedPoses, Model, PatchPose};
 use crate::geometry::{GraspPose, circular_mean, normalize_angle};
 use crate::imaging::{DrawnGrasp, draw_grasps};
-use crate::patch::{Crop, center_depth};
+use crate::patch::{Crop, Shot, center_depth};
+use crate::scoring::{ScoringError, patch_for};
 
 /// Positions of the per-patch grid, in patch pixels: every 50 px of the 224 patch (SPEC §8).
 pub const GRID_POSITIONS: [f32; 5] = [12.0, 62.0, 112.0, 162.0, 212.0];
@@ -36,6 +37,68 @@ impl Default for Params {
     fn default() -> Self {
         Self { threshold: 0.5, stride: 40, padding: 20, reevaluate: true }
     }
+}
+
+/// The largest accepted `stride` and `padding`, in pixels.
+pub const MAX_STEP_PX: u32 = 10_000;
+
+/// A multigrasp parameter out of range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{detail}")]
+pub struct ParamError {
+    /// The parameter's name (`threshold`, `stride`, `padding`).
+    pub field: &'static str,
+    /// What is wrong with it.
+    pub detail: String,
+}
+
+impl Params {
+    /// Checks every parameter: `threshold` in [0, 1], `stride` 1 to [`MAX_STEP_PX`], `padding`
+    /// 0 to [`MAX_STEP_PX`].
+    pub fn validate(self) -> Result<Self, ParamError> {
+        if !(0.0..=1.0).contains(&self.threshold) {
+            let detail = format!("threshold must be in [0, 1], got {}", self.threshold);
+            return Err(ParamError { field: "threshold", detail });
+        }
+        whole("stride", self.stride as f64, 1.0)?;
+        whole("padding", self.padding as f64, 0.0)?;
+        Ok(self)
+    }
+
+    /// Parameters from numbers as a request or command line gives them (`None`: the default),
+    /// checked by [`Params::validate`]; `stride` and `padding` must be whole numbers.
+    pub fn from_numbers(
+        threshold: Option<f64>,
+        stride: Option<f64>,
+        padding: Option<f64>,
+        reevaluate: Option<bool>,
+    ) -> Result<Self, ParamError> {
+        let d = Self::default();
+        let threshold = threshold.unwrap_or(d.threshold as f64);
+        if !(0.0..=1.0).contains(&threshold) {
+            // Checked before narrowing to f32, which could round a value just above 1 into range.
+            return Err(ParamError {
+                field: "threshold",
+                detail: format!("threshold must be in [0, 1], got {threshold}"),
+            });
+        }
+        Self {
+            threshold: threshold as f32,
+            stride: whole("stride", stride.unwrap_or(d.stride as f64), 1.0)?,
+            padding: whole("padding", padding.unwrap_or(d.padding as f64), 0.0)?,
+            reevaluate: reevaluate.unwrap_or(d.reevaluate),
+        }
+        .validate()
+    }
+}
+
+/// `v` as a whole number of pixels from `min` to [`MAX_STEP_PX`].
+fn whole(field: &'static str, v: f64, min: f64) -> Result<u32, ParamError> {
+    if v.fract() != 0.0 || v < min || v > MAX_STEP_PX as f64 {
+        let detail = format!("{field} must be a whole number from {min} to {MAX_STEP_PX}, got {v}");
+        return Err(ParamError { field, detail });
+    }
+    Ok(v as u32)
 }
 
 /// One grasp found by multigrasp, in image coordinates.
@@ -81,7 +144,7 @@ pub fn roi_centres(width: u32, height: u32, stride: u32, padding: u32) -> Vec<(f
 }
 
 /// The 900 poses of one patch (5×5 positions × 36 angles), in patch coordinates.
-pub fn grid_poses() -> Vec<(f32, f32, f32)> {
+pub fn grid_poses() -> Vec<PatchPose> {
     let mut poses = Vec::with_capacity(GRID_POSITIONS.len().pow(2) * ANGLES);
     for &v in &GRID_POSITIONS {
         for &u in &GRID_POSITIONS {
@@ -98,11 +161,11 @@ fn angle(a: usize) -> f32 {
 }
 
 /// The best grasp of one patch, if any pose reaches the threshold, and the poses scored.
-fn patch_grasp(model: &Model, frame: &Frame, crop: &Crop, grid: &Grid, p: &Params) -> PatchResult {
-    let features = model.features_for(frame, crop)?;
+fn patch_grasp(model: &Model, shot: &Shot, crop: &Crop, grid: &Grid, p: &Params) -> PatchResult {
+    let features = model.features(&patch_for(model, shot, crop)?)?;
     let scores = model.score_encoded(&features, &grid.encoded)?;
     let grid = &grid.poses;
-    let positive: Vec<&(f32, f32, f32)> =
+    let positive: Vec<&PatchPose> =
         grid.iter().zip(&scores).filter(|&(_, &s)| s >= p.threshold).map(|(q, _)| q).collect();
     if positive.is_empty() {
         return Ok((None, grid.len()));
@@ -112,7 +175,7 @@ fn patch_grasp(model: &Model, frame: &Frame, crop: &Crop, grid: &Grid, p: &Param
     let v = positive.iter().map(|q| q.1 as f64).sum::<f64>() / n;
     let mean_theta = circular_mean(positive.iter().map(|q| q.2 as f64)).unwrap_or(0.0);
     let (theta, score, evaluated) = if p.reevaluate {
-        let poses: Vec<(f32, f32, f32)> = (0..ANGLES).map(|a| (u as f32, v as f32, angle(a))).collect();
+        let poses: Vec<PatchPose> = (0..ANGLES).map(|a| (u as f32, v as f32, angle(a))).collect();
         let s = model.score_features(&features, &poses)?;
         let (best, &score) = s.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).ok_or_else(|| {
             ClassifierError::Run { name: model.name.clone(), detail: "no re-evaluation scores".into() }
@@ -126,28 +189,39 @@ fn patch_grasp(model: &Model, frame: &Frame, crop: &Crop, grid: &Grid, p: &Param
     Ok((Some((GraspPose::new(x, y, normalize_angle(theta)), score)), evaluated))
 }
 
-type PatchResult = Result<(Option<(GraspPose, f32)>, usize), ClassifierError>;
+type PatchResult = Result<(Option<(GraspPose, f32)>, usize), ScoringError>;
 
 /// The per-patch grid: the same patch coordinates on every patch, so encoded once per request.
 struct Grid {
-    poses: Vec<(f32, f32, f32)>,
+    poses: Vec<PatchPose>,
     encoded: EncodedPoses,
 }
 
 /// The patches multigrasp evaluates: one SPEC §5 crop per ROI centre.
-pub fn crops(frame: &Frame, p: &Params) -> Vec<Crop> {
-    roi_centres(frame.depth.width, frame.depth.height, p.stride, p.padding)
+pub fn crops(shot: &Shot, p: &Params) -> Vec<Crop> {
+    roi_centres(shot.depth.width, shot.depth.height, p.stride, p.padding)
         .into_iter()
-        .filter_map(|(x, y)| frame.crop_at(x, y))
+        .filter_map(|(x, y)| shot.crop_at(x, y).ok())
         .collect()
 }
 
+/// The network inputs of every patch multigrasp evaluates, flat `[P, C, 224, 224]` (to run
+/// the same patches through another runtime), and `P`.
+pub fn patches(model: &Model, shot: &Shot, p: &Params) -> Result<(Vec<f32>, usize), ScoringError> {
+    let crops = crops(shot, p);
+    let mut out = Vec::with_capacity(crops.len() * model.patch_len());
+    for crop in &crops {
+        out.extend(patch_for(model, shot, crop)?);
+    }
+    Ok((out, crops.len()))
+}
+
 /// Runs multigrasp on a frame (SPEC §8). Patches run in parallel on rayon's pool.
-pub fn run(model: &Model, frame: &Frame, p: &Params) -> Result<Outcome, ClassifierError> {
+pub fn run(model: &Model, shot: &Shot, p: &Params) -> Result<Outcome, ScoringError> {
     let poses = grid_poses();
     let grid = Grid { encoded: model.encode(&poses)?, poses };
-    let crops = crops(frame, p);
-    let results: Vec<PatchResult> = crops.par_iter().map(|crop| patch_grasp(model, frame, crop, &grid, p)).collect();
+    let crops = crops(shot, p);
+    let results: Vec<PatchResult> = crops.par_iter().map(|crop| patch_grasp(model, shot, crop, &grid, p)).collect();
     let mut grasps = Vec::new();
     let mut poses_evaluated = 0;
     for r in results {
@@ -156,9 +230,9 @@ pub fn run(model: &Model, frame: &Frame, p: &Params) -> Result<Outcome, Classifi
         // The average of positives from two objects can land between them: a re-evaluated grasp
         // that no longer reaches the threshold is not reported (SPEC §8 keeps it; robots should not).
         if let Some((g, score)) = found.filter(|&(_, s)| s >= p.threshold) {
-            let depth_m = center_depth(frame.depth, g.x, g.y).unwrap_or(0.0);
-            let width_m = frame.gripper.plate_distance;
-            let width_px = if depth_m > 0.0 { frame.fx * width_m / depth_m } else { 0.0 };
+            let depth_m = center_depth(shot.depth, g.x, g.y).unwrap_or(0.0);
+            let width_m = shot.gripper.plate_distance;
+            let width_px = if depth_m > 0.0 { shot.fx * width_m / depth_m } else { 0.0 };
             grasps.push(Grasp { x: g.x, y: g.y, theta: g.theta, score, depth_m, width_px, width_m });
         }
     }
@@ -168,16 +242,16 @@ pub fn run(model: &Model, frame: &Frame, p: &Params) -> Result<Outcome, Classifi
 
 /// The frame's IR (or, without IR, its depth) with the grasps drawn (thesis Fig. 3.19–3.21): each
 /// a closing line as long as the stroke at its depth, with the plates as red bars.
-pub fn draw(frame: &Frame, grasps: &[Grasp]) -> image::RgbImage {
-    let depth = frame.depth;
-    let gray = frame.ir.map(crate::imaging::IrImage::to_gray8).unwrap_or_else(|| depth.to_gray8());
+pub fn draw(shot: &Shot, grasps: &[Grasp]) -> image::RgbImage {
+    let depth = shot.depth;
+    let gray = shot.ir.map(crate::imaging::IrImage::to_gray8).unwrap_or_else(|| depth.to_gray8());
     let drawn: Vec<DrawnGrasp> = grasps
         .iter()
         .map(|g| DrawnGrasp {
             x: g.x,
             y: g.y,
             theta: g.theta,
-            length: frame.fx * frame.gripper.stroke / g.depth_m.max(1e-3),
+            length: shot.fx * shot.gripper.stroke / g.depth_m.max(1e-3),
             score: g.score,
         })
         .collect();

@@ -1,12 +1,101 @@
 //! Patches: size from depth, smart margins, the cropper, and the one crop-and-resize used by
 //! both the dataset export and the server (SPEC §5, thesis Algorithms 3.2–3.4).
+//!
+//! [`Shot`] is what inference cuts patches from: the images of one camera shot, its focal
+//! length and the gripper that sizes the patches.
 
 use crate::geometry::RotatedRect;
+use crate::gripper::Gripper;
 use crate::imaging::{DepthImage, IrImage};
 use crate::rng::Rng;
 
 /// The network's input side in pixels (SPEC §6).
 pub const INPUT_SIZE: usize = 224;
+
+/// One input channel of a patch (SPEC §6): the model card lists them in the network's order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Channel {
+    /// The IR image, normalised per patch.
+    Ir,
+    /// The depth image, normalised per patch, near = bright.
+    Depth,
+}
+
+impl Channel {
+    /// The channel of a card's name (`ir`, `depth`).
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "ir" => Some(Self::Ir),
+            "depth" => Some(Self::Depth),
+            _ => None,
+        }
+    }
+}
+
+/// Why a patch could not be cut.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum PatchError {
+    /// The network reads IR and the shot has none.
+    #[error("this model reads IR: the ir image is required")]
+    NoIr,
+    /// No pixel of the depth image has a reading, so no patch can be sized.
+    #[error("the depth image has no reading at all")]
+    NoReading,
+}
+
+impl PatchError {
+    /// The input at fault: `ir` or `depth`.
+    pub fn field(&self) -> &'static str {
+        match self {
+            Self::NoIr => "ir",
+            Self::NoReading => "depth",
+        }
+    }
+}
+
+/// The images and camera of one shot that inference cuts patches from (SPEC §5).
+#[derive(Debug, Clone, Copy)]
+pub struct Shot<'a> {
+    /// The depth image.
+    pub depth: &'a DepthImage,
+    /// The IR image, required by models that read IR.
+    pub ir: Option<&'a IrImage>,
+    /// Focal length in pixels.
+    pub fx: f64,
+    /// The gripper whose stroke sizes the patches.
+    pub gripper: Gripper,
+}
+
+impl Shot<'_> {
+    /// The SPEC §5 crop for a patch around `(x, y)`: side `fx·2·stroke/z` from the depth there,
+    /// slid inside the image by the cropper.
+    pub fn crop_at(&self, x: f64, y: f64) -> Result<Crop, PatchError> {
+        let z = center_depth(self.depth, x, y).ok_or(PatchError::NoReading)?;
+        let side = patch_side(self.fx, self.gripper.stroke, z);
+        Ok(Crop::inside(x, y, side, self.depth.width, self.depth.height))
+    }
+
+    /// The network input of `crop`: `channels` in order, `INPUT_SIZE`² values each, flat.
+    pub fn patch(&self, crop: &Crop, channels: &[Channel]) -> Result<Vec<f32>, PatchError> {
+        let ir = if channels.contains(&Channel::Ir) { Some(self.ir.ok_or(PatchError::NoIr)?) } else { None };
+        let cut = extract(self.depth, ir, crop);
+        // `extract` gives IR (when asked) then depth.
+        let (ir_ch, depth_ch) = match cut.as_slice() {
+            [ir, depth] => (Some(ir), depth),
+            [depth] => (None, depth),
+            _ => return Err(PatchError::NoReading),
+        };
+        let mut out = Vec::with_capacity(channels.len() * INPUT_SIZE * INPUT_SIZE);
+        for c in channels {
+            match c {
+                Channel::Ir => out.extend_from_slice(ir_ch.ok_or(PatchError::NoIr)?),
+                Channel::Depth => out.extend_from_slice(depth_ch),
+            }
+        }
+        Ok(out)
+    }
+}
 
 /// The depth at `(x, y)` for sizing a patch: the reading there, else the mean of the valid
 /// readings in a 7×7 window, widened by 2 px until one is found (SPEC §5). `None` only for

@@ -1,4 +1,4 @@
-//! SQLite storage of scenes, images and versioned labels (ARCHITECTURE: `store`).
+//! SQLite storage of scenes, images and versioned labels.
 //!
 //! One file in WAL mode with foreign keys on. The schema lives in `migrations/NNNN_name.sql`,
 //! embedded in the binary and applied in order at open, each inside a transaction with its
@@ -12,7 +12,11 @@ use rusqlite::{Connection, OptionalExtension, params};
 use serde::Serialize;
 
 use crate::geometry::RotatedRect;
+use crate::imaging::{self, DepthImage, ImagingError, IrImage, Limits};
 use crate::labels::{Label, LabelClass};
+
+/// The data folder a store lives in unless told otherwise.
+pub const DEFAULT_DATA_DIR: &str = "./grasplab-data";
 
 /// The embedded migrations: `(version, name, sql)`, in order.
 pub const MIGRATIONS: &[(i64, &str, &str)] = &[(1, "init", include_str!("../migrations/0001_init.sql"))];
@@ -47,6 +51,76 @@ pub enum StoreError {
     /// A stored row is not what the schema promises.
     #[error("corrupt row: {0}")]
     Corrupt(String),
+    /// A stored image does not decode.
+    #[error("scene {scene}: stored {kind}: {source}")]
+    Image {
+        /// The scene.
+        scene: i64,
+        /// Which image.
+        kind: &'static str,
+        /// Why it does not decode.
+        source: ImagingError,
+    },
+}
+
+/// The images a scene stores (the `kind` column of `images`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ImageKind {
+    /// The depth as uploaded, 16-bit PNG of units.
+    DepthRaw,
+    /// The depth for display, 8-bit grey.
+    Depth,
+    /// The IR as uploaded.
+    IrRaw,
+    /// The IR for display, 8-bit grey.
+    Ir,
+    /// The RGB image.
+    Rgb,
+    /// The noise-free depth of a synthetic scene, 16-bit PNG of units.
+    DepthClean,
+    /// The ground-truth mask, 8-bit (SPEC §3).
+    Mask,
+    /// The ground-truth overlay.
+    Gt,
+}
+
+impl ImageKind {
+    /// The name stored in the `kind` column.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Self::DepthRaw => "depth_raw",
+            Self::Depth => "depth",
+            Self::IrRaw => "ir_raw",
+            Self::Ir => "ir",
+            Self::Rgb => "rgb",
+            Self::DepthClean => "depth_clean",
+            Self::Mask => "mask",
+            Self::Gt => "gt",
+        }
+    }
+
+    /// The kind served as `GET /api/scenes/{id}/{file}`: `ir.png`, `depth.png`, `rgb.png`,
+    /// `gt.png`, `mask.png` and `depth.raw.png`.
+    pub fn from_file_name(file: &str) -> Option<Self> {
+        Some(match file {
+            "ir.png" => Self::Ir,
+            "depth.png" => Self::Depth,
+            "rgb.png" => Self::Rgb,
+            "gt.png" => Self::Gt,
+            "mask.png" => Self::Mask,
+            "depth.raw.png" => Self::DepthRaw,
+            _ => return None,
+        })
+    }
+}
+
+/// A stored scene's depth and IR, decoded for computation.
+#[derive(Debug, Clone)]
+pub struct SceneImages {
+    /// Depth.
+    pub depth: DepthImage,
+    /// IR, if the scene has it.
+    pub ir: Option<IrImage>,
 }
 
 type Result<T> = std::result::Result<T, StoreError>;
@@ -143,14 +217,14 @@ pub struct NewScene {
     pub depth_scale: f64,
     /// Focal length.
     pub fx: f64,
-    /// `(kind, bytes)` pairs, at least `depth_raw` and `depth`.
-    pub images: Vec<(String, Vec<u8>)>,
+    /// `(kind, bytes)` pairs, at least `DepthRaw` and `Depth`.
+    pub images: Vec<(ImageKind, Vec<u8>)>,
     /// Labels to store with it (version 1 if any).
     pub labels: Vec<Label>,
 }
 
 /// The ground-truth images `(kind, png)` and the graspable pixel count, or why it failed.
-pub type GroundTruthOutcome = std::result::Result<(Vec<(String, Vec<u8>)>, i64), String>;
+pub type GroundTruthOutcome = std::result::Result<(Vec<(ImageKind, Vec<u8>)>, i64), String>;
 
 /// A stored label with its id.
 pub type StoredLabel = (i64, Label);
@@ -159,7 +233,11 @@ pub type StoredLabel = (i64, Label);
 /// on the blocking pool.
 pub struct Store {
     conn: Mutex<Connection>,
-    path: PathBuf,
+}
+
+/// A stored image may be as large as its scene, whatever the server's upload limits are now.
+fn scene_limits(scene: &SceneInfo) -> Limits {
+    Limits { max_width: scene.width, max_height: scene.height }
 }
 
 /// Copies the store of data folder `data` to the file `out` with SQLite's online backup: safe
@@ -204,7 +282,7 @@ impl Store {
         conn.pragma_update(None, "synchronous", "FULL")?;
         conn.busy_timeout(std::time::Duration::from_secs(5))?;
         migrate(&mut conn)?;
-        Ok(Self { conn: Mutex::new(conn), path: path.into() })
+        Ok(Self { conn: Mutex::new(conn) })
     }
 
     /// Runs `PRAGMA integrity_check`; `Ok(())` when SQLite answers `ok`, else its findings.
@@ -213,11 +291,6 @@ impl Store {
         let mut stmt = conn.prepare("PRAGMA integrity_check")?;
         let rows: Vec<String> = stmt.query_map([], |r| r.get(0))?.collect::<rusqlite::Result<_>>()?;
         Ok(if rows == ["ok"] { Ok(()) } else { Err(rows.join("; ")) })
-    }
-
-    /// The database file.
-    pub fn path(&self) -> &Path {
-        &self.path
     }
 
     fn conn(&self) -> MutexGuard<'_, Connection> {
@@ -242,7 +315,10 @@ impl Store {
         )?;
         let id = tx.last_insert_rowid();
         for (kind, data) in &s.images {
-            tx.execute("INSERT INTO images (scene_id, kind, data) VALUES (?1, ?2, ?3)", params![id, kind, data])?;
+            tx.execute(
+                "INSERT INTO images (scene_id, kind, data) VALUES (?1, ?2, ?3)",
+                params![id, kind.as_str(), data],
+            )?;
         }
         insert_labels(&tx, id, &s.labels)?;
         tx.commit()?;
@@ -272,7 +348,8 @@ impl Store {
     }
 
     /// A stored image of a scene; `Ok(None)` if the scene exists but lacks it.
-    pub fn image(&self, id: i64, kind: &str) -> Result<Option<Vec<u8>>> {
+    pub fn image(&self, id: i64, kind: ImageKind) -> Result<Option<Vec<u8>>> {
+        let kind = kind.as_str();
         let conn = self.conn();
         let data: Option<Vec<u8>> = conn
             .query_row("SELECT data FROM images WHERE scene_id = ?1 AND kind = ?2", params![id, kind], |r| r.get(0))
@@ -287,6 +364,36 @@ impl Store {
         Ok(data)
     }
 
+    /// A stored depth image (`DepthRaw` or `DepthClean`) decoded in the scene's units.
+    fn stored_depth(&self, scene: &SceneInfo, kind: ImageKind) -> Result<Option<DepthImage>> {
+        let Some(png) = self.image(scene.id, kind)? else { return Ok(None) };
+        imaging::decode_depth(&png, scene.depth_scale, scene_limits(scene))
+            .map(Some)
+            .map_err(|source| StoreError::Image { scene: scene.id, kind: kind.as_str(), source })
+    }
+
+    /// The scene's depth as uploaded, decoded.
+    pub fn depth(&self, scene: &SceneInfo) -> Result<DepthImage> {
+        self.stored_depth(scene, ImageKind::DepthRaw)?
+            .ok_or_else(|| StoreError::Corrupt(format!("scene {} has no depth", scene.id)))
+    }
+
+    /// The scene's depth and IR as uploaded, decoded (with the same-size check of an upload).
+    pub fn scene_images(&self, scene: &SceneInfo) -> Result<SceneImages> {
+        let raw = self
+            .image(scene.id, ImageKind::DepthRaw)?
+            .ok_or_else(|| StoreError::Corrupt(format!("scene {} has no depth", scene.id)))?;
+        let ir = self.image(scene.id, ImageKind::IrRaw)?;
+        let (depth, ir) = imaging::decode_depth_ir(&raw, ir.as_deref(), scene.depth_scale, scene_limits(scene))
+            .map_err(|source| StoreError::Image { scene: scene.id, kind: "depth and ir", source })?;
+        Ok(SceneImages { depth, ir })
+    }
+
+    /// The noise-free depth of a scene, if it has one (synthetic scenes).
+    pub fn clean_depth(&self, scene: &SceneInfo) -> Result<Option<DepthImage>> {
+        self.stored_depth(scene, ImageKind::DepthClean)
+    }
+
     /// Records the ground truth: its images and graspable count, or the failure.
     pub fn set_ground_truth(&self, id: i64, outcome: GroundTruthOutcome) -> Result<()> {
         let mut conn = self.conn();
@@ -296,7 +403,7 @@ impl Store {
                 for (kind, data) in images {
                     tx.execute(
                         "INSERT OR REPLACE INTO images (scene_id, kind, data) VALUES (?1, ?2, ?3)",
-                        params![id, kind, data],
+                        params![id, kind.as_str(), data],
                     )?;
                 }
                 tx.execute(

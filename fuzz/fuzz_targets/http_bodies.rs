@@ -21,7 +21,7 @@ fn fixture() -> &'static Fixture {
     static F: OnceLock<Fixture> = OnceLock::new();
     F.get_or_init(|| {
         let dir = tempfile::tempdir().expect("temp dir");
-        let config = Config { data: dir.path().to_path_buf(), demo: false, max_body: 1 << 20, ..Config::default() };
+        let config = Config { data: dir.path().to_path_buf(), max_body: 1 << 20, ..Config::default() };
         let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
         let state = AppState::open(config).expect("store");
         // One scene for the label saves to hit.

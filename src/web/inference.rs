@@ -17,14 +17,12 @@ use serde_json::{Value, json};
 use super::scenes::{number, text};
 use super::{AppError, AppState};
 use crate::camera::{DEFAULT_DEPTH_SCALE, DEFAULT_FX};
-use crate::classifier::{self, Frame, Model};
+use crate::classifier::{self, DEFAULT_MODEL, Model};
 use crate::geometry::GraspPose;
 use crate::gripper::Gripper;
 use crate::imaging::{self, DepthImage, IrImage, Limits};
 use crate::multigrasp::{self, Params};
-
-/// The default model of both endpoints.
-pub const DEFAULT_MODEL: &str = "grasp-ir-depth";
+use crate::patch::Shot;
 
 /// The fields of an inference request, as sent.
 #[derive(Default)]
@@ -99,9 +97,9 @@ struct Images {
 }
 
 impl Images {
-    /// The frame the library works on, with the default gripper.
-    fn frame(&self) -> Frame<'_> {
-        Frame { depth: &self.depth, ir: self.ir.as_ref(), fx: self.fx, gripper: Gripper::default() }
+    /// The shot the library works on, with the default gripper.
+    fn shot(&self) -> Shot<'_> {
+        Shot { depth: &self.depth, ir: self.ir.as_ref(), fx: self.fx, gripper: Gripper::default() }
     }
 
     /// A stored scene without IR cannot feed a model that reads IR.
@@ -116,7 +114,7 @@ impl Images {
     fn classify(&self, m: &Model, poses: &str, max_poses: usize) -> Result<Json<Value>, AppError> {
         let poses = crate::poses::parse_request_poses(poses, self.depth.width, self.depth.height, max_poses)
             .map_err(|e| AppError::invalid(&e.field, e.to_string()))?;
-        let scores = classifier::classify(m, &self.frame(), &poses)?;
+        let scores = crate::scoring::classify(m, &self.shot(), &poses)?;
         Ok(Json(scores_json(&m.name, &poses, &scores)))
     }
 }
@@ -171,53 +169,51 @@ fn wants_png(q: &MultigraspQuery, headers: &HeaderMap) -> Result<bool, AppError>
     Ok(accept.contains("image/png") && !accept.contains("application/json"))
 }
 
-fn params(f: &Fields) -> Result<Params, AppError> {
-    let d = Params::default();
-    let threshold = f.threshold.unwrap_or(d.threshold as f64);
-    if !(0.0..=1.0).contains(&threshold) {
-        return Err(AppError::invalid("threshold", format!("threshold must be in [0, 1], got {threshold}")));
-    }
-    let whole = |field: &str, v: Option<f64>, default: u32, min: f64| -> Result<u32, AppError> {
-        let v = v.unwrap_or(default as f64);
-        if v.fract() != 0.0 || v < min || v > 10_000.0 {
-            return Err(AppError::invalid(
-                field,
-                format!("{field} must be a whole number from {min} to 10000, got {v}"),
-            ));
-        }
-        Ok(v as u32)
-    };
-    Ok(Params {
-        threshold: threshold as f32,
-        stride: whole("stride", f.stride, d.stride, 1.0)?,
-        padding: whole("padding", f.padding, d.padding, 0.0)?,
-        reevaluate: f.reevaluate.unwrap_or(d.reevaluate),
-    })
-}
-
 /// Runs multigrasp and answers JSON or the drawn PNG.
 fn multigrasp_reply(m: &Model, img: &Images, p: &Params, png: bool, started: Instant, decoded: Instant) -> Response {
-    let frame = img.frame();
-    let out = match multigrasp::run(m, &frame, p) {
+    let shot = img.shot();
+    let out = match multigrasp::run(m, &shot, p) {
         Ok(o) => o,
         Err(e) => return AppError::from(e).into_response(),
     };
     let done = Instant::now();
     if png {
-        return match imaging::png_rgb8(multigrasp::draw(&frame, &out.grasps)) {
+        return match imaging::png_rgb8(multigrasp::draw(&shot, &out.grasps)) {
             Ok(bytes) => ([(header::CONTENT_TYPE, "image/png")], bytes).into_response(),
             Err(e) => AppError::internal(e).into_response(),
         };
     }
-    let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
-    Json(json!({
-        "model": m.name,
+    Json(multigrasp_json(&m.name, &out, Timings::between(started, decoded, done))).into_response()
+}
+
+/// Where a multigrasp request spent its time, in milliseconds.
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct Timings {
+    /// Decoding the images.
+    pub decode: f64,
+    /// Running multigrasp.
+    pub inference: f64,
+    /// Both.
+    pub total: f64,
+}
+
+impl Timings {
+    /// The timings of a request started at `started`, decoded at `decoded`, done at `done`.
+    pub fn between(started: Instant, decoded: Instant, done: Instant) -> Self {
+        let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
+        Self { decode: ms(started, decoded), inference: ms(decoded, done), total: ms(started, done) }
+    }
+}
+
+/// The `/multigrasp` answer (also what `grasplab multigrasp --json` prints).
+pub fn multigrasp_json(model: &str, out: &multigrasp::Outcome, timings: Timings) -> Value {
+    json!({
+        "model": model,
         "grasps": out.grasps,
         "patches": out.patches,
         "poses_evaluated": out.poses_evaluated,
-        "timings_ms": {"decode": ms(started, decoded), "inference": ms(decoded, done), "total": ms(started, done)},
-    }))
-    .into_response()
+        "timings_ms": timings,
+    })
 }
 
 /// `POST /multigrasp` (multipart: `depth`, `ir`; optional `model`, `threshold`, `stride`,
@@ -235,7 +231,7 @@ pub async fn multigrasp(
     )
     .await?;
     let m = model(&state, f.model.as_deref())?;
-    let p = params(&f)?;
+    let p = Params::from_numbers(f.threshold, f.stride, f.padding, f.reevaluate)?;
     let limits = state.config().limits;
     state
         .inference(move || {
@@ -257,7 +253,7 @@ pub struct SceneClassify {
 
 fn scene_images(store: &crate::store::Store, id: i64) -> Result<Images, AppError> {
     let info = store.scene(id)?;
-    let images = crate::dataset::load_images(store, &info).map_err(AppError::internal)?;
+    let images = store.scene_images(&info)?;
     Ok(Images { depth: images.depth, ir: images.ir, fx: info.fx })
 }
 
@@ -298,14 +294,7 @@ pub async fn scene_multigrasp(
 ) -> Result<Response, AppError> {
     let req = body.map(|Json(b)| b).unwrap_or_default();
     let m = model(&state, req.model.as_deref())?;
-    let f = Fields {
-        threshold: req.threshold,
-        stride: req.stride,
-        padding: req.padding,
-        reevaluate: req.reevaluate,
-        ..Fields::default()
-    };
-    let p = params(&f)?;
+    let p = Params::from_numbers(req.threshold, req.stride, req.padding, req.reevaluate)?;
     let store = state.store().clone();
     state
         .inference(move || {
@@ -324,7 +313,7 @@ pub fn models_json(registry: &classifier::Registry) -> Value {
         .iter()
         .map(|(name, m)| match m {
             Ok(m) => json!({"name": name, "loaded": true, "channels": m.channels, "card": m.card}),
-            Err(e) => json!({"name": name, "loaded": false, "error": e}),
+            Err(e) => json!({"name": name, "loaded": false, "error": e.to_string()}),
         })
         .collect();
     json!({"default": DEFAULT_MODEL, "models": models})
@@ -341,4 +330,19 @@ pub async fn list_models(State(state): State<AppState>) -> Result<Json<Value>, A
 pub async fn reload_models(State(state): State<AppState>) -> Result<Json<Value>, AppError> {
     let registry = state.load_models().await?;
     Ok(Json(models_json(&registry)))
+}
+
+impl From<crate::scoring::ScoringError> for AppError {
+    fn from(e: crate::scoring::ScoringError) -> Self {
+        match e {
+            crate::scoring::ScoringError::Patch(p) => Self::invalid(p.field(), p.to_string()),
+            crate::scoring::ScoringError::Classifier(c) => c.into(),
+        }
+    }
+}
+
+impl From<multigrasp::ParamError> for AppError {
+    fn from(e: multigrasp::ParamError) -> Self {
+        Self::invalid(e.field, e.detail)
+    }
 }

@@ -1,4 +1,4 @@
-//! The HTTP layer: router, shared state, handlers and problem+json errors (ARCHITECTURE: `web`).
+//! The HTTP layer: router, shared state, handlers and problem+json errors.
 //!
 //! Handlers stay thin: they parse, call the library on the blocking pool, and map errors.
 
@@ -12,10 +12,11 @@ mod pages;
 mod queue;
 mod scenes;
 
-use std::net::SocketAddr;
+use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, RwLock};
+use std::time::Duration;
 
 use axum::Router;
 use axum::extract::{DefaultBodyLimit, State};
@@ -24,17 +25,18 @@ use axum::response::IntoResponse;
 use axum::routing::{get, post, put};
 use serde_json::json;
 use tokio::net::TcpListener;
-use tokio::sync::Semaphore;
 
 pub use error::AppError;
-pub use inference::{DEFAULT_MODEL, scores_json};
-pub use queue::WorkQueue;
+pub use inference::{Timings, multigrasp_json, scores_json};
+pub use queue::{QueueError, WorkQueue};
 
 use crate::classifier::Registry;
 use crate::imaging::Limits;
+use crate::ingest::SceneSource;
 use crate::store::Store;
 
-/// Server configuration (the `serve` command's options).
+/// Server configuration (the `serve` command's options). Its defaults are the associated
+/// constants, which the command line shows as its own.
 #[derive(Debug, Clone)]
 pub struct Config {
     /// Listen address.
@@ -43,35 +45,55 @@ pub struct Config {
     pub data: PathBuf,
     /// Models folder.
     pub models: PathBuf,
-    /// Seed a new data folder with synthetic demo scenes.
-    pub demo: bool,
-    /// Largest accepted request body in bytes (default 32 MiB).
+    /// Largest accepted request body in bytes.
     pub max_body: usize,
     /// Image size limits.
     pub limits: Limits,
-    /// Inference jobs run at once (each spreads over every core; default 2).
+    /// Inference jobs run at once (each spreads over every core).
     pub workers: usize,
-    /// Inference jobs that may wait for a worker before new ones get 503 (default 16).
+    /// Inference jobs that may wait for a worker before new ones get 503.
     pub queue: usize,
-    /// Most poses in one classify request (default 10 000).
+    /// Most poses in one classify request.
     pub max_poses: usize,
     /// API tokens; none leaves the server open, which only a loopback address allows.
     pub tokens: Vec<auth::Token>,
-    /// Longest a request may take before it is answered 503 (default 60 s).
-    pub request_timeout: std::time::Duration,
-    /// After SIGTERM, how long in-flight requests may take to finish (default 30 s).
-    pub drain_timeout: std::time::Duration,
+    /// Longest a request may take before it is answered 503.
+    pub request_timeout: Duration,
+    /// After SIGTERM, how long in-flight requests may take to finish.
+    pub drain_timeout: Duration,
+}
+
+/// Why a configuration cannot be served.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "refusing to serve on {bind} without API tokens: give --tokens FILE (or GRASPLAB_TOKENS), \
+     or bind to a loopback address such as 127.0.0.1"
+)]
+pub struct OpenServerError {
+    /// The non-loopback address asked for.
+    pub bind: SocketAddr,
 }
 
 impl Config {
+    /// Default listen address: loopback, so an open server (no tokens) is allowed.
+    pub const DEFAULT_BIND: SocketAddr = SocketAddr::V4(SocketAddrV4::new(Ipv4Addr::LOCALHOST, 8080));
+    /// Default largest request body, MiB.
+    pub const DEFAULT_MAX_BODY_MIB: usize = 32;
+    /// Default inference jobs at once.
+    pub const DEFAULT_WORKERS: usize = 2;
+    /// Default inference jobs waiting.
+    pub const DEFAULT_QUEUE: usize = 16;
+    /// Default most poses per classify request.
+    pub const DEFAULT_MAX_POSES: usize = 10_000;
+    /// Default request timeout, seconds.
+    pub const DEFAULT_REQUEST_TIMEOUT_S: u64 = 60;
+    /// Default drain timeout after SIGTERM, seconds.
+    pub const DEFAULT_DRAIN_TIMEOUT_S: u64 = 30;
+
     /// Refuses an open server (no tokens) on anything but a loopback address.
-    pub fn check_access(&self) -> Result<(), String> {
+    pub fn check_access(&self) -> Result<(), OpenServerError> {
         if self.tokens.is_empty() && !self.bind.ip().is_loopback() {
-            return Err(format!(
-                "refusing to serve on {} without API tokens: give --tokens FILE (or GRASPLAB_TOKENS), \
-                 or bind to a loopback address such as 127.0.0.1",
-                self.bind
-            ));
+            return Err(OpenServerError { bind: self.bind });
         }
         Ok(())
     }
@@ -80,18 +102,17 @@ impl Config {
 impl Default for Config {
     fn default() -> Self {
         Self {
-            bind: SocketAddr::from(([127, 0, 0, 1], 8080)),
-            data: PathBuf::from("grasplab-data"),
-            models: PathBuf::from("models"),
-            demo: true,
-            max_body: 32 * 1024 * 1024,
+            bind: Self::DEFAULT_BIND,
+            data: PathBuf::from(crate::store::DEFAULT_DATA_DIR),
+            models: PathBuf::from(crate::classifier::DEFAULT_MODELS_DIR),
+            max_body: Self::DEFAULT_MAX_BODY_MIB * 1024 * 1024,
             limits: Limits::default(),
-            workers: 2,
-            queue: 16,
-            max_poses: 10_000,
+            workers: Self::DEFAULT_WORKERS,
+            queue: Self::DEFAULT_QUEUE,
+            max_poses: Self::DEFAULT_MAX_POSES,
             tokens: Vec::new(),
-            request_timeout: std::time::Duration::from_secs(60),
-            drain_timeout: std::time::Duration::from_secs(30),
+            request_timeout: Duration::from_secs(Self::DEFAULT_REQUEST_TIMEOUT_S),
+            drain_timeout: Duration::from_secs(Self::DEFAULT_DRAIN_TIMEOUT_S),
         }
     }
 }
@@ -105,8 +126,11 @@ pub struct AppState {
 struct Inner {
     store: Arc<Store>,
     config: Config,
-    /// One ground-truth job at a time: each already uses every core through rayon.
-    gt_permits: Arc<Semaphore>,
+    /// What an empty store is seeded with, if anything.
+    seed: Option<Arc<dyn SceneSource>>,
+    /// Ground-truth jobs, one at a time (each already uses every core through rayon); they
+    /// come from uploads already stored, so the queue never turns one away.
+    ground_truth: WorkQueue,
     /// The models; swapped whole on reload, so a request keeps the set it started with.
     models: RwLock<Arc<Registry>>,
     /// Set once the models folder has been loaded (successfully or not, model by model).
@@ -119,6 +143,11 @@ struct Inner {
 impl AppState {
     /// Opens the store in the data folder (applying migrations) and builds the state.
     pub fn open(config: Config) -> Result<Self, crate::store::StoreError> {
+        Self::open_seeded(config, None)
+    }
+
+    /// [`AppState::open`], with the scenes an empty store is seeded with when serving starts.
+    pub fn open_seeded(config: Config, seed: Option<Arc<dyn SceneSource>>) -> Result<Self, crate::store::StoreError> {
         let store = Arc::new(Store::open_dir(&config.data)?);
         let queue = WorkQueue::new(config.workers, config.queue);
         let access = auth::Access::new(config.tokens.clone());
@@ -126,7 +155,8 @@ impl AppState {
             inner: Arc::new(Inner {
                 store,
                 config,
-                gt_permits: Arc::new(Semaphore::new(1)),
+                seed,
+                ground_truth: WorkQueue::new(1, usize::MAX / 2),
                 models: RwLock::new(Arc::new(Registry::default())),
                 models_loaded: AtomicBool::new(false),
                 queue,
@@ -209,10 +239,10 @@ impl AppState {
                 out
             })
             .await;
-        if result.as_ref().is_err_and(|e| e.retry_after.is_some()) {
+        if matches!(result, Err(QueueError::Full { .. })) {
             self.inner.metrics.count_rejected();
         }
-        result
+        Ok(result?)
     }
 
     /// Inference jobs admitted and not finished.
@@ -223,12 +253,10 @@ impl AppState {
     /// Queues the ground truth of a scene off the async runtime, one job at a time.
     pub fn queue_ground_truth(&self, id: i64) {
         let store = self.inner.store.clone();
-        let permits = self.inner.gt_permits.clone();
         let inner = self.inner.clone();
         tokio::spawn(async move {
-            let Ok(_permit) = permits.acquire_owned().await else { return };
             let started = std::time::Instant::now();
-            match tokio::task::spawn_blocking(move || crate::ingest::run_ground_truth(&store, id)).await {
+            match inner.ground_truth.run(move || crate::ingest::run_ground_truth(&store, id)).await {
                 Ok(Ok(())) => {
                     inner.metrics.observe_ground_truth(started.elapsed());
                     tracing::info!(scene = id, ms = started.elapsed().as_millis() as u64, "ground truth ready")
@@ -239,24 +267,32 @@ impl AppState {
         });
     }
 
-    /// Seeds an empty store with the synthetic demo scenes, in the background: each scene
-    /// shows up as soon as it is rendered, its ground truth follows.
-    pub async fn seed_demo_if_empty(&self) -> Result<bool, AppError> {
-        if !self.inner.config.demo || self.blocking(|s| Ok(s.scenes()?.len())).await? > 0 {
+    /// Seeds an empty store with the seed scenes (`open_seeded`), in the background: each
+    /// scene shows up as soon as it is made, its ground truth follows.
+    pub async fn seed_if_empty(&self) -> Result<bool, AppError> {
+        let Some(seed) = self.inner.seed.clone() else { return Ok(false) };
+        if self.blocking(|s| Ok(s.scenes()?.len())).await? > 0 {
             return Ok(false);
         }
         let state = self.clone();
         tokio::spawn(async move {
-            for i in 0..crate::ingest::DEMO_SCENES {
-                match state.blocking(move |s| Ok(crate::ingest::insert_demo_scene(s, i)?)).await {
+            for i in 0..seed.count() {
+                let source = seed.clone();
+                let stored = state
+                    .blocking(move |s| {
+                        let new = crate::ingest::prepare(source.scene(i)?, Limits::default())?;
+                        Ok(s.insert_scene(&new)?.id)
+                    })
+                    .await;
+                match stored {
                     Ok(id) => state.queue_ground_truth(id),
                     Err(e) => {
-                        tracing::warn!(detail = %e.detail, "demo scene not stored");
+                        tracing::warn!(detail = %e.detail, "seed scene not stored");
                         return;
                     }
                 }
             }
-            tracing::info!(scenes = crate::ingest::DEMO_SCENES, "demo scenes seeded");
+            tracing::info!(scenes = seed.count(), "seed scenes stored");
         });
         Ok(true)
     }
@@ -314,7 +350,9 @@ async fn readyz(State(state): State<AppState>) -> impl IntoResponse {
         Ok(r) if loaded => r
             .models
             .iter()
-            .map(|(n, m)| (n.clone(), m.as_ref().map(|_| json!("loaded")).unwrap_or_else(|e| json!({"error": e}))))
+            .map(|(n, m)| {
+                (n.clone(), m.as_ref().map(|_| json!("loaded")).unwrap_or_else(|e| json!({"error": e.to_string()})))
+            })
             .collect(),
         _ => serde_json::Map::new(),
     };
@@ -339,8 +377,8 @@ pub async fn serve(
     if let Err(e) = state.resume_pending().await {
         tracing::warn!(detail = %e.detail, "could not resume pending ground truth");
     }
-    if let Err(e) = state.seed_demo_if_empty().await {
-        tracing::warn!(detail = %e.detail, "could not seed demo scenes");
+    if let Err(e) = state.seed_if_empty().await {
+        tracing::warn!(detail = %e.detail, "could not seed the store");
     }
     // Graceful: stop accepting, let in-flight requests finish — but not for longer than the
     // drain timeout, so a stuck client cannot keep a SIGTERMed server alive.

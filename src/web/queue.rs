@@ -1,6 +1,7 @@
-//! Admission to the inference pool: a fixed number of jobs run at once (each already spreads its
-//! patches over every core through rayon), a bounded number wait, and the rest are turned away at
-//! once with 503 + `Retry-After` instead of piling up.
+//! The bounded executor for CPU-heavy jobs (inference, ground truth): a fixed number of jobs
+//! run at once (each already spreads its work over every core through rayon), a bounded number
+//! wait, and the rest are turned away at once ([`QueueError::Full`], answered 503 +
+//! `Retry-After`) instead of piling up.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -9,7 +10,32 @@ use tokio::sync::Semaphore;
 
 use super::AppError;
 
-/// The bounded executor for CPU-heavy inference jobs.
+/// Why a job did not run to the end.
+#[derive(Debug, thiserror::Error)]
+pub enum QueueError {
+    /// Every slot, running and waiting, is taken.
+    #[error("{limit} jobs are running or queued, the limit; retry shortly")]
+    Full {
+        /// Running plus waiting slots.
+        limit: usize,
+    },
+    /// The job panicked or was cancelled.
+    #[error("the job failed: {0}")]
+    Failed(String),
+}
+
+impl From<QueueError> for AppError {
+    fn from(e: QueueError) -> Self {
+        match e {
+            QueueError::Full { limit } => {
+                Self::overloaded(format!("{limit} inference jobs are running or queued, the limit; retry shortly"), 1)
+            }
+            QueueError::Failed(_) => Self::internal(e),
+        }
+    }
+}
+
+/// The bounded executor for CPU-heavy jobs.
 #[derive(Debug)]
 pub struct WorkQueue {
     permits: Arc<Semaphore>,
@@ -39,32 +65,27 @@ impl WorkQueue {
         self.admitted.load(Ordering::Acquire)
     }
 
-    /// Runs `job` on the blocking pool once a slot is free, or answers 503 at once when the queue
+    /// Runs `job` on the blocking pool once a slot is free, or refuses at once when the queue
     /// is full. A job keeps its slot until it finishes, even if the client has gone.
-    pub async fn run<T, F>(&self, job: F) -> Result<T, AppError>
+    pub async fn run<T, F>(&self, job: F) -> Result<T, QueueError>
     where
         T: Send + 'static,
         F: FnOnce() -> T + Send + 'static,
     {
         let before = self.admitted.fetch_add(1, Ordering::AcqRel);
         let admission = Admission(self.admitted.clone());
-        if before >= self.running + self.waiting {
+        let limit = self.running.saturating_add(self.waiting);
+        if before >= limit {
             drop(admission);
-            return Err(AppError::overloaded(
-                format!(
-                    "{} inference jobs are running or queued, the limit; retry shortly",
-                    self.running + self.waiting
-                ),
-                1,
-            ));
+            return Err(QueueError::Full { limit });
         }
-        let permit = self.permits.clone().acquire_owned().await.map_err(AppError::internal)?;
-        let out = tokio::task::spawn_blocking(move || {
+        let permit = self.permits.clone().acquire_owned().await.map_err(|e| QueueError::Failed(e.to_string()))?;
+        tokio::task::spawn_blocking(move || {
             let _keep = (permit, admission);
             job()
         })
-        .await?;
-        Ok(out)
+        .await
+        .map_err(|e| QueueError::Failed(e.to_string()))
     }
 }
 
@@ -85,7 +106,7 @@ mod tests {
         while q.depth() < 2 {
             tokio::task::yield_now().await;
         }
-        let e = q.run(|| ()).await.unwrap_err();
+        let e = AppError::from(q.run(|| ()).await.unwrap_err());
         assert_eq!(e.status.as_u16(), 503);
         assert_eq!(e.retry_after, Some(1));
         tx.send(()).unwrap();

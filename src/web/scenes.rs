@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{AppError, AppState};
 use crate::ingest::{self, SceneInput};
-use crate::store::{GroundTruthState, SceneInfo, SceneStatus};
+use crate::store::{GroundTruthState, ImageKind, SceneInfo, SceneStatus};
 
 /// One folder of the scene tree.
 #[derive(Serialize)]
@@ -130,21 +130,14 @@ pub async fn image(
     path: Result<Path<(i64, String)>, PathRejection>,
 ) -> Result<Response, AppError> {
     let Path((id, file)) = path?;
-    let kind = match file.as_str() {
-        "ir.png" => "ir",
-        "depth.png" => "depth",
-        "rgb.png" => "rgb",
-        "gt.png" => "gt",
-        "mask.png" => "mask",
-        "depth.raw.png" => "depth_raw",
-        _ => return Err(AppError::not_found(format!("scene {id} has no file {file:?}"))),
-    };
+    let kind = ImageKind::from_file_name(&file)
+        .ok_or_else(|| AppError::not_found(format!("scene {id} has no file {file:?}")))?;
     let (scene, data) = state.blocking(move |s| Ok((s.scene(id)?, s.image(id, kind)?))).await?;
     match (data, kind) {
         (Some(bytes), _) => {
             Ok(([(header::CONTENT_TYPE, "image/png"), (header::CACHE_CONTROL, "no-cache")], bytes).into_response())
         }
-        (None, "gt" | "mask") => {
+        (None, ImageKind::Gt | ImageKind::Mask) => {
             let detail = match scene.ground_truth {
                 GroundTruthState::Failed => {
                     format!("the ground truth of scene {id} failed: {}", scene.ground_truth_error.unwrap_or_default())
@@ -154,6 +147,6 @@ pub async fn image(
             Err(AppError::new(StatusCode::CONFLICT, "Ground truth not ready", detail)
                 .with("ground_truth", serde_json::to_value(scene.ground_truth).unwrap_or_default()))
         }
-        (None, _) => Err(AppError::not_found(format!("scene {id} has no {kind} channel"))),
+        (None, _) => Err(AppError::not_found(format!("scene {id} has no {} channel", kind.as_str()))),
     }
 }

@@ -128,7 +128,7 @@ async fn browser_sessions_need_the_csrf_header_to_change_things() {
 #[test]
 fn an_open_server_may_only_listen_on_loopback() {
     let open = Config { bind: "0.0.0.0:8080".parse().unwrap(), ..Config::default() };
-    let e = open.check_access().unwrap_err();
+    let e = open.check_access().unwrap_err().to_string();
     assert!(e.contains("--tokens"), "{e}");
     assert!(Config::default().check_access().is_ok());
     let v6 = Config { bind: "[::1]:8080".parse().unwrap(), ..Config::default() };
@@ -178,5 +178,5 @@ async fn an_online_backup_restores_every_label() {
     let (version, got) = store.labels(id).unwrap();
     assert_eq!(version, 1);
     assert_eq!(got.len(), 1);
-    assert!(store.image(id, "ir").unwrap().is_some());
+    assert!(store.image(id, grasplab::store::ImageKind::Ir).unwrap().is_some());
 }

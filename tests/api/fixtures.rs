@@ -39,7 +39,7 @@ impl Reply {
 }
 
 pub fn config(dir: &std::path::Path) -> Config {
-    Config { data: dir.to_path_buf(), demo: false, ..Config::default() }
+    Config { data: dir.to_path_buf(), ..Config::default() }
 }
 
 impl Server {

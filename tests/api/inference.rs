@@ -2,11 +2,13 @@
 //! readiness, bad input and overload — on the shipped models through tract.
 
 use axum::http::StatusCode;
-use grasplab::classifier::{Frame, Model};
+use grasplab::classifier::Model;
 use grasplab::geometry::GraspPose;
 use grasplab::gripper::Gripper;
 use grasplab::imaging::{IrImage, png_gray8};
 use grasplab::multigrasp::{self, Params};
+use grasplab::patch::Shot;
+use grasplab::scoring::patch_for;
 use grasplab::synth::{SynthParams, SynthScene, render};
 use serde_json::{Value, json};
 
@@ -108,12 +110,11 @@ async fn classify_scores_equal_the_onnx_on_the_spec_patch() {
     let scores = v["scores"].as_array().unwrap();
     assert_eq!(scores.len(), 30);
     let m = shipped("grasp-ir-depth");
-    let frame = Frame { depth: &s.depth, ir: Some(&s.ir), fx: s.fx, gripper: Gripper::default() };
+    let frame = Shot { depth: &s.depth, ir: Some(&s.ir), fx: s.fx, gripper: Gripper::default() };
     for (p, got) in poses.iter().zip(scores) {
         assert_eq!(got["x"].as_f64().unwrap(), p.x);
         let crop = frame.crop_at(p.x, p.y).unwrap();
-        let ch = m.channels_for(&frame, &crop).unwrap();
-        let refs: Vec<&[f32]> = ch.iter().map(Vec::as_slice).collect();
+        let refs = patch_for(&m, &frame, &crop).unwrap();
         let (u, v) = crop.to_patch(p.x, p.y);
         let direct = m.score_unsplit(&refs, &[(u as f32, v as f32, p.theta as f32)]).unwrap()[0] as f64;
         let served = got["score"].as_f64().unwrap();
@@ -148,7 +149,7 @@ async fn multigrasp_answers_json_and_png() {
     }
     // The library's answer on the same frame, grasp for grasp.
     let m = shipped("grasp-ir-depth");
-    let frame = Frame { depth: &s.depth, ir: Some(&s.ir), fx: s.fx, gripper: Gripper::default() };
+    let frame = Shot { depth: &s.depth, ir: Some(&s.ir), fx: s.fx, gripper: Gripper::default() };
     let want = multigrasp::run(&m, &frame, &Params::default()).unwrap();
     let got = v["grasps"].as_array().unwrap();
     assert_eq!(got.len(), want.grasps.len());

@@ -30,7 +30,7 @@ fn free_port() -> u16 {
 
 /// A running server on a loopback port with one stored scene; returns `(base url, scene id)`.
 async fn start_server(dir: &std::path::Path) -> (String, i64, AppState) {
-    let state = AppState::open(Config { data: dir.to_path_buf(), demo: false, ..Config::default() }).unwrap();
+    let state = AppState::open(Config { data: dir.to_path_buf(), ..Config::default() }).unwrap();
     let store = state.store().clone();
     let id = tokio::task::spawn_blocking(move || {
         // A bin-like scene: floor at 700 mm, two 8 px ridges at 670 mm, IR and RGB.
@@ -370,7 +370,8 @@ async fn predict_then_accept_a_proposal_and_show_its_live_score() {
     let data = tempfile::tempdir().unwrap();
     let profile = tempfile::tempdir().unwrap();
     // The real models folder and the demo scenes, which render in the background after start, as do the models.
-    let state = AppState::open(Config { data: data.path().to_path_buf(), demo: true, ..Config::default() }).unwrap();
+    let config = Config { data: data.path().to_path_buf(), ..Config::default() };
+    let state = AppState::open_seeded(config, Some(std::sync::Arc::new(grasplab::demo::Demo))).unwrap();
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let base = format!("http://{}", listener.local_addr().unwrap());
     let serving = state.clone();

@@ -4,11 +4,13 @@
 
 use std::path::Path;
 
-use grasplab::classifier::{Frame, Model, Registry, classify};
+use grasplab::classifier::{Model, PatchPose, Registry};
 use grasplab::geometry::GraspPose;
 use grasplab::gripper::Gripper;
 use grasplab::multigrasp::{self, Params};
+use grasplab::patch::Shot;
 use grasplab::rng::Rng;
+use grasplab::scoring::{classify, patch_for};
 use grasplab::synth::{SynthParams, render};
 
 fn model(name: &str) -> Model {
@@ -16,22 +18,22 @@ fn model(name: &str) -> Model {
     Model::load(&path).unwrap_or_else(|e| panic!("{name}: {e}"))
 }
 
-fn random_patch(rng: &mut Rng, channels: usize) -> Vec<Vec<f32>> {
+fn random_patch(rng: &mut Rng, channels: usize) -> Vec<f32> {
     // Smooth blobs rather than white noise, so the scores spread over (0, 1).
     (0..channels)
-        .map(|c| {
+        .flat_map(|c| {
             let (ax, ay) = (rng.range(0.01, 0.06), rng.range(0.01, 0.06));
             (0..224 * 224)
                 .map(|i| {
                     let (x, y) = ((i % 224) as f64, (i / 224) as f64);
                     (127.5 + 127.5 * (ax * x + c as f64).sin() * (ay * y).cos()).round() as f32
                 })
-                .collect()
+                .collect::<Vec<f32>>()
         })
         .collect()
 }
 
-fn random_poses(rng: &mut Rng, n: usize) -> Vec<(f32, f32, f32)> {
+fn random_poses(rng: &mut Rng, n: usize) -> Vec<PatchPose> {
     (0..n)
         .map(|_| {
             (rng.range(0.0, 223.0) as f32, rng.range(0.0, 223.0) as f32, rng.range(0.0, std::f64::consts::PI) as f32)
@@ -46,8 +48,7 @@ fn split_plans_equal_the_unsplit_graph_and_one_pose_at_a_time() {
         let m = model(name);
         // 300: the symbolic plans; 36 and 900: the fixed-size ones (FIXED_POSE_COUNTS).
         for n in [300, 36, 900] {
-            let patch = random_patch(&mut rng, m.channels.len());
-            let refs: Vec<&[f32]> = patch.iter().map(Vec::as_slice).collect();
+            let refs = random_patch(&mut rng, m.channels.len());
             let poses = random_poses(&mut rng, n);
             let shared = m.score(&refs, &poses).unwrap();
             let unsplit = m.score_unsplit(&refs, &poses).unwrap();
@@ -69,7 +70,7 @@ fn split_plans_equal_the_unsplit_graph_and_one_pose_at_a_time() {
 #[test]
 fn image_poses_score_as_their_spec_patch_does() {
     let scene = render(5, &SynthParams { width: 320, height: 240, ..SynthParams::default() });
-    let frame = Frame { depth: &scene.depth, ir: Some(&scene.ir), fx: scene.fx, gripper: Gripper::default() };
+    let frame = Shot { depth: &scene.depth, ir: Some(&scene.ir), fx: scene.fx, gripper: Gripper::default() };
     let m = model("grasp-ir-depth");
     let mut rng = Rng::new(3);
     let mut poses: Vec<GraspPose> = (0..40)
@@ -80,21 +81,20 @@ fn image_poses_score_as_their_spec_patch_does() {
     let scores = classify(&m, &frame, &poses).unwrap();
     for (p, &s) in poses.iter().zip(&scores) {
         let crop = frame.crop_at(p.x, p.y).unwrap();
-        let channels = m.channels_for(&frame, &crop).unwrap();
-        let refs: Vec<&[f32]> = channels.iter().map(Vec::as_slice).collect();
+        let refs = patch_for(&m, &frame, &crop).unwrap();
         let (u, v) = crop.to_patch(p.x, p.y);
         let direct = m.score_unsplit(&refs, &[(u as f32, v as f32, p.theta as f32)]).unwrap()[0];
         assert!((s - direct).abs() < 1e-4, "pose {p:?}: served {s} vs direct {direct}");
     }
     // A depth-only frame cannot feed the IR model.
-    let no_ir = Frame { ir: None, ..frame };
+    let no_ir = Shot { ir: None, ..frame };
     assert!(classify(&m, &no_ir, &poses[..1]).unwrap_err().to_string().contains("ir"));
 }
 
 #[test]
 fn multigrasp_reports_grasps_from_the_grid() {
     let scene = render(9, &SynthParams::default());
-    let frame = Frame { depth: &scene.depth, ir: Some(&scene.ir), fx: scene.fx, gripper: Gripper::default() };
+    let frame = Shot { depth: &scene.depth, ir: Some(&scene.ir), fx: scene.fx, gripper: Gripper::default() };
     let m = model("grasp-ir-depth");
     let out = multigrasp::run(&m, &frame, &Params::default()).unwrap();
     assert_eq!(out.patches, 165);
@@ -128,32 +128,28 @@ fn a_bad_model_file_is_reported_and_the_others_load() {
     std::fs::write(dir.path().join("broken.onnx"), b"not an onnx file").unwrap();
     std::fs::write(dir.path().join("broken.json"), br#"{"channels": ["depth"]}"#).unwrap();
     let reg = Registry::load_dir(dir.path());
-    assert!(reg.get("grasp-depth").is_some());
-    assert!(reg.get("broken").is_none());
+    assert!(reg.models["grasp-depth"].is_ok());
     assert!(reg.models["broken"].as_ref().is_err());
 }
 
 #[test]
 fn the_multigrasp_quality_check_accepts_exact_labels_and_rejects_the_floor() {
-    use grasplab::evaluate::truly_graspable;
+    use grasplab::ground_truth::graspable_near;
     use grasplab::labels::LabelClass;
-    use grasplab::multigrasp::Grasp;
     let scene = render(4, &SynthParams::default());
     let params = grasplab::ground_truth::Params { fx: scene.fx, ..Default::default() };
-    let grasp =
-        |x: f64, y: f64, theta: f64| Grasp { x, y, theta, score: 1.0, depth_m: 0.7, width_px: 0.0, width_m: 0.02 };
     let positives: Vec<_> = scene.labels.iter().filter(|l| l.class == LabelClass::Positive).collect();
     assert!(positives.len() >= 3);
     let ok = positives
         .iter()
         .filter(|l| {
             let [x, y] = l.rect.center();
-            truly_graspable(&scene.clean_depth, &params, &grasp(x, y, l.rect.grasp_orientation()), 2.0, 10.0)
+            graspable_near(&scene.clean_depth, &params, x, y, l.rect.grasp_orientation(), 2.0, 10.0)
         })
         .count();
     assert!(ok as f64 >= 0.8 * positives.len() as f64, "{ok} of {} exact positive labels pass", positives.len());
     // The bin's open floor is never graspable.
-    let floor = (0..20)
-        .filter(|i| truly_graspable(&scene.clean_depth, &params, &grasp(100.0 + *i as f64, 460.0, 0.3), 2.0, 10.0));
+    let floor =
+        (0..20).filter(|i| graspable_near(&scene.clean_depth, &params, 100.0 + *i as f64, 460.0, 0.3, 2.0, 10.0));
     assert!(floor.count() < 20);
 }

@@ -183,11 +183,11 @@ proptest! {
     }
 }
 
-/// The real RealSense bin (Apache-2.0, `../shared/real/arc-parallel-jaw`).
+/// The real RealSense bin (Apache-2.0, `tests/fixtures/arc-parallel-jaw`).
 #[test]
 fn real_bin_is_graspable_on_objects_not_on_the_floor() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/real/arc-parallel-jaw/input-1.depth.png");
-    let bytes = std::fs::read(path).expect("the shared real data is beside the checkout");
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/arc-parallel-jaw/input-1.depth.png");
+    let bytes = std::fs::read(path).expect("the real frame is in the fixtures");
     let d = grasplab::imaging::decode_depth(&bytes, 0.0001, Default::default()).unwrap();
     let p = params(619.87);
     let gt = ground_truth::compute(&d, &p, false).unwrap();

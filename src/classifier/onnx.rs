@@ -1,0 +1,214 @@
+//! The served ONNX graph, split into tract plans (SPEC §6, thesis 3.8).
+//!
+//! The graph is split mechanically by what each tensor depends on: `patches` only (the trunk),
+//! `poses` only (the pose encoding and the per-pose half of the first fully connected layer),
+//! or both (the joint part, fed by the tensors where the first two meet it). All three are
+//! tract plans of the one ONNX file; the unsplit plan is kept as the definition the split is
+//! checked against. The pose and joint plans come once with a symbolic pose count and once for
+//! each of [`FIXED_POSE_COUNTS`].
+
+use std::collections::HashSet;
+use std::path::Path;
+use std::sync::Arc;
+
+use tract_onnx::pb;
+use tract_onnx::prelude::*;
+
+use crate::patch::INPUT_SIZE;
+
+/// One optimised, runnable tract plan.
+pub(super) type Plan = Arc<TypedSimplePlan>;
+
+/// Pose counts that also get plans of fixed size — multigrasp's 36 re-evaluated angles and its
+/// 5×5×36 grid (SPEC §8): tract plans a known shape better than a symbolic one (measured: the
+/// joint part over 900 poses 0.49 → 0.33 ms).
+pub const FIXED_POSE_COUNTS: [usize; 2] = [36, 900];
+
+/// The pose and joint plans for one pose count.
+pub(super) struct PosePlans {
+    /// The pose-only part.
+    pub poses: Plan,
+    /// The joint part.
+    pub joint: Plan,
+}
+
+/// Every plan of one model.
+pub(super) struct Plans {
+    /// The patch-only part: run once per patch.
+    pub trunk: Plan,
+    /// Pose and joint plans for any pose count.
+    pub symbolic: PosePlans,
+    /// Pose and joint plans for each of [`FIXED_POSE_COUNTS`], in that order.
+    pub fixed: Vec<PosePlans>,
+    /// The unsplit graph.
+    pub full: Plan,
+}
+
+impl Plans {
+    /// The pose and joint plans for `n` poses: fixed-size where there is one.
+    pub fn for_count(&self, n: usize) -> &PosePlans {
+        FIXED_POSE_COUNTS.iter().position(|&k| k == n).and_then(|i| self.fixed.get(i)).unwrap_or(&self.symbolic)
+    }
+
+    /// Loads `onnx` for patches of `channels` channels and builds every plan. Errors are tract's
+    /// messages.
+    pub fn load(onnx: &Path, channels: usize) -> Result<Self, String> {
+        let fw = tract_onnx::onnx();
+        let proto = fw.proto_model_for_path(onnx).map_err(message)?;
+        let patch_fact = || -> InferenceFact { f32::fact([1, channels, INPUT_SIZE, INPUT_SIZE]).into() };
+        let pose_fact = |n: TDim| -> InferenceFact { f32::fact([1.to_dim(), n, 3.to_dim()]).into() };
+
+        let full = plan(&fw, &proto, |m| Ok(vec![patch_fact(), pose_fact(m.symbols.sym("N").into())]))?;
+        let parts = split(&proto)?;
+        let trunk_typed = typed(&fw, &parts.trunk, |_| Ok(vec![patch_fact()]))?;
+        let patch_facts = output_facts(&trunk_typed).map_err(message)?;
+        let trunk = runnable(trunk_typed)?;
+
+        // The pose and joint plans for `count` poses (`None`: symbolic N in each graph's symbols).
+        let pose_plans = |count: Option<usize>| -> Result<PosePlans, String> {
+            let dim = |symbols: &SymbolScope| -> TDim { count.map_or_else(|| symbols.sym("N").into(), |n| n.to_dim()) };
+            let poses_typed = typed(&fw, &parts.poses, |m| Ok(vec![pose_fact(dim(&m.symbols))]))?;
+            let pose_facts = output_facts(&poses_typed).map_err(message)?;
+            let joint = plan(&fw, &parts.joint, |m| {
+                let n = dim(&m.symbols);
+                Ok(patch_facts.iter().chain(&pose_facts).map(|f| with_symbol(f, &n)).collect())
+            })?;
+            Ok(PosePlans { poses: runnable(poses_typed)?, joint })
+        };
+        let symbolic = pose_plans(None)?;
+        let fixed = FIXED_POSE_COUNTS.iter().map(|&n| pose_plans(Some(n))).collect::<Result<_, _>>()?;
+        Ok(Self { trunk, symbolic, fixed, full })
+    }
+}
+
+fn message(e: TractError) -> String {
+    format!("{e:#}")
+}
+
+/// The one chain from a graph to a typed model: load the proto, set the input facts that
+/// `facts` gives for it, type it.
+fn typed(
+    fw: &tract_onnx::Onnx,
+    proto: &pb::ModelProto,
+    facts: impl FnOnce(&InferenceModel) -> TractResult<Vec<InferenceFact>>,
+) -> Result<TypedModel, String> {
+    let mut model = fw.model_for_proto_model(proto).map_err(message)?;
+    for (i, fact) in facts(&model).map_err(message)?.into_iter().enumerate() {
+        model.set_input_fact(i, fact).map_err(message)?;
+    }
+    model.into_typed().map_err(message)
+}
+
+/// Optimises a typed model into a plan.
+fn runnable(model: TypedModel) -> Result<Plan, String> {
+    model.into_optimized().and_then(|m| m.into_runnable()).map_err(message)
+}
+
+/// [`typed`] then [`runnable`].
+fn plan(
+    fw: &tract_onnx::Onnx,
+    proto: &pb::ModelProto,
+    facts: impl FnOnce(&InferenceModel) -> TractResult<Vec<InferenceFact>>,
+) -> Result<Plan, String> {
+    runnable(typed(fw, proto, facts)?)
+}
+
+/// The three graphs of a model: patches-only, poses-only, and joint.
+struct Split {
+    trunk: pb::ModelProto,
+    poses: pb::ModelProto,
+    joint: pb::ModelProto,
+}
+
+fn float_value(name: &str) -> pb::ValueInfoProto {
+    pb::ValueInfoProto {
+        name: name.to_string(),
+        r#type: Some(pb::TypeProto {
+            denotation: String::new(),
+            value: Some(pb::type_proto::Value::TensorType(pb::type_proto::Tensor { elem_type: 1, shape: None })),
+        }),
+        doc_string: String::new(),
+    }
+}
+
+/// Splits the graph into its `patches`-only, `poses`-only and joint parts.
+fn split(proto: &pb::ModelProto) -> Result<Split, String> {
+    let graph = proto.graph.as_ref().ok_or("no graph")?;
+    let (patches, poses) = ("patches", "poses");
+    for name in [patches, poses] {
+        if !graph.input.iter().any(|i| i.name == name) {
+            return Err(format!("no input named {name}"));
+        }
+    }
+    // ONNX lists nodes in topological order, so one pass propagates both dependencies.
+    let mut on_patches: HashSet<&str> = HashSet::from([patches]);
+    let mut on_poses: HashSet<&str> = HashSet::from([poses]);
+    let (mut trunk_nodes, mut pose_nodes, mut joint_nodes) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut patch_side, mut pose_side): (Vec<String>, Vec<String>) = (Vec::new(), Vec::new());
+    for node in &graph.node {
+        let p = node.input.iter().any(|i| on_patches.contains(i.as_str()));
+        let q = node.input.iter().any(|i| on_poses.contains(i.as_str()));
+        for o in &node.output {
+            if p {
+                on_patches.insert(o);
+            }
+            if q {
+                on_poses.insert(o);
+            }
+        }
+        match (p, q) {
+            (true, true) => {
+                for i in &node.input {
+                    let (ip, iq) = (on_patches.contains(i.as_str()), on_poses.contains(i.as_str()));
+                    if ip && !iq && !patch_side.contains(i) {
+                        patch_side.push(i.clone());
+                    }
+                    if iq && !ip && !pose_side.contains(i) {
+                        pose_side.push(i.clone());
+                    }
+                }
+                joint_nodes.push(node.clone());
+            }
+            (true, false) => trunk_nodes.push(node.clone()),
+            (false, true) => pose_nodes.push(node.clone()),
+            // Constants and the like: any part may need them.
+            (false, false) => {
+                trunk_nodes.push(node.clone());
+                pose_nodes.push(node.clone());
+                joint_nodes.push(node.clone());
+            }
+        }
+    }
+    if patch_side.is_empty() || pose_side.is_empty() {
+        return Err("the poses never meet the patches' features".into());
+    }
+    let consts: Vec<_> = graph.input.iter().filter(|i| i.name != patches && i.name != poses).cloned().collect();
+    let named = |n: &str| graph.input.iter().filter(|i| i.name == n).cloned().collect::<Vec<_>>();
+    let part = |nodes, inputs: Vec<pb::ValueInfoProto>, outputs: Option<&[String]>| {
+        let mut m = proto.clone();
+        if let Some(g) = m.graph.as_mut() {
+            g.node = nodes;
+            g.input = inputs.into_iter().chain(consts.iter().cloned()).collect();
+            if let Some(outs) = outputs {
+                g.output = outs.iter().map(|n| float_value(n)).collect();
+            }
+            g.value_info.clear();
+        }
+        m
+    };
+    let trunk = part(trunk_nodes, named(patches), Some(&patch_side));
+    let pose = part(pose_nodes, named(poses), Some(&pose_side));
+    let joint_inputs = patch_side.iter().chain(&pose_side).map(|n| float_value(n)).collect();
+    let joint = part(joint_nodes, joint_inputs, None);
+    Ok(Split { trunk, poses: pose, joint })
+}
+
+/// A fact with every symbolic dimension replaced by `n` (the pose count, the only symbol).
+fn with_symbol(fact: &TypedFact, n: &TDim) -> InferenceFact {
+    let dims: Vec<TDim> = fact.shape.iter().map(|d| if d.to_i64().is_ok() { d.clone() } else { n.clone() }).collect();
+    InferenceFact::dt_shape(fact.datum_type, dims)
+}
+
+fn output_facts(model: &TypedModel) -> TractResult<Vec<TypedFact>> {
+    (0..model.outputs.len()).map(|i| model.output_fact(i).cloned()).collect()
+}

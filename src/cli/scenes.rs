@@ -1,0 +1,105 @@
+//! `grasplab import` and `grasplab synth`: scenes from a folder into a store, and synthetic
+//! scenes into a folder.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use clap::Args;
+use grasplab::camera::Camera;
+use grasplab::demo::DEMO_SCENES;
+use grasplab::imaging::Limits;
+use grasplab::labels::LabelClass;
+use grasplab::synth::SynthParams;
+
+use super::args::{CameraArgs, DataArgs};
+use super::{CliError, Context};
+
+/// Flags of `grasplab import`.
+#[derive(Args)]
+pub struct ImportArgs {
+    /// Folder with NAME.depth.png (or .npy) and optional NAME.ir.png, NAME.rgb.png|jpg,
+    /// NAME.labels.json (thesis), NAMEcpos.txt/NAMEcneg.txt (Cornell), NAME.json (metadata).
+    dir: PathBuf,
+    #[command(flatten)]
+    data: DataArgs,
+    /// Folder in the scene tree (default: the directory's name).
+    #[arg(long)]
+    folder: Option<String>,
+    // The depth scale and focal length, unless NAME.json says otherwise.
+    #[command(flatten)]
+    camera: CameraArgs,
+}
+
+/// Runs `grasplab import`.
+pub fn import(a: ImportArgs) -> Result<(), CliError> {
+    let store = a.data.open()?;
+    let folder = a.folder.clone().unwrap_or_else(|| {
+        a.dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "imported".into())
+    });
+    let scenes = grasplab::import::read_dir(&a.dir, &folder, Camera::from(&a.camera)).plain()?;
+    if scenes.is_empty() {
+        return Err(CliError::msg(format!("{} holds no NAME.depth.png or NAME.depth.npy", a.dir.display())));
+    }
+    for (name, input) in scenes {
+        let new = grasplab::ingest::prepare(input, Limits::default()).context(&name)?;
+        let scene = store.insert_scene(&new).context(&name)?;
+        grasplab::ingest::run_ground_truth(&store, scene.id).context(&name)?;
+        println!("imported {name} as scene {} ({} labels)", scene.id, scene.label_count);
+    }
+    Ok(())
+}
+
+/// The seed `grasplab synth` renders with unless told otherwise.
+const DEFAULT_SEED: u64 = 1;
+/// The smallest and largest side `grasplab synth` renders.
+const SIDES: std::ops::RangeInclusive<u32> = 64..=4096;
+
+/// Flags of `grasplab synth`.
+#[derive(Args)]
+pub struct SynthArgs {
+    /// Output folder (created).
+    #[arg(long)]
+    out: PathBuf,
+    /// Number of scenes.
+    #[arg(long, default_value_t = DEMO_SCENES)]
+    scenes: usize,
+    /// Seed; the same seed gives the same scenes.
+    #[arg(long, default_value_t = DEFAULT_SEED)]
+    seed: u64,
+    /// Image width.
+    #[arg(long, default_value_t = SynthParams::default().width)]
+    width: u32,
+    /// Image height.
+    #[arg(long, default_value_t = SynthParams::default().height)]
+    height: u32,
+}
+
+impl TryFrom<&SynthArgs> for SynthParams {
+    type Error = CliError;
+
+    fn try_from(a: &SynthArgs) -> Result<Self, CliError> {
+        if !SIDES.contains(&a.width) || !SIDES.contains(&a.height) {
+            return Err(CliError::msg(format!(
+                "size {}×{} must be between {} and {} on each side",
+                a.width,
+                a.height,
+                SIDES.start(),
+                SIDES.end()
+            )));
+        }
+        Ok(SynthParams { width: a.width, height: a.height, ..Default::default() })
+    }
+}
+
+/// Runs `grasplab synth`.
+pub fn synth(a: SynthArgs) -> Result<(), CliError> {
+    let params = SynthParams::try_from(&a)?;
+    let start = Instant::now();
+    grasplab::synth::generate(&a.out, a.scenes, a.seed, &params, |name, scene| {
+        let pos = scene.labels.iter().filter(|l| l.class == LabelClass::Positive).count();
+        println!("{name}: {pos} positive, {} negative labels", scene.labels.len() - pos);
+    })
+    .context(a.out.display())?;
+    println!("{} scenes in {} ({:.1} s)", a.scenes, a.out.display(), start.elapsed().as_secs_f64());
+    Ok(())
+}
