@@ -3,7 +3,9 @@
 //! Tokens come from a TOML file of `[[token]]` tables (`name`, `secret`, `scopes`); clients send
 //! `Authorization: Bearer SECRET`. Scopes nest: `infer` may call /classify, /multigrasp and read
 //! the model list; `annotate` may also read and write scenes and labels; `admin` may also delete
-//! scenes and reload models. The annotator signs in once (`POST /api/session` with a token) and
+//! scenes, reload models and read /metrics. Which route needs which scope is said once, in the
+//! route table of [`router`](super::router): each scope's routes sit behind [`guard`]'s route
+//! layer. The annotator signs in once (`POST /api/session` with a token) and
 //! gets an HttpOnly, SameSite=Strict cookie; with the cookie, state-changing requests must carry
 //! the session's `X-CSRF-Token`. With no tokens configured every request is let in — allowed only
 //! on a loopback address (see [`Config::check_access`](super::Config)).
@@ -13,14 +15,14 @@ use std::io::Read as _;
 use std::path::Path;
 use std::sync::Mutex;
 
-use axum::Json;
 use axum::extract::{Request, State};
 use axum::http::{HeaderValue, Method, StatusCode, header};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
+use axum::{Json, Router};
 use serde::Deserialize;
-use serde_json::json;
 
+use super::wire::{Session, SignIn};
 use super::{AppError, AppState};
 
 /// What a credential may do; each scope includes the ones before it.
@@ -116,7 +118,7 @@ pub fn read_tokens(path: &Path) -> Result<Vec<Token>, TokenFileError> {
 
 /// A signed-in browser session.
 #[derive(Debug, Clone)]
-struct Session {
+struct SessionState {
     name: String,
     scope: Scope,
     csrf: String,
@@ -126,7 +128,7 @@ struct Session {
 #[derive(Debug, Default)]
 pub struct Access {
     tokens: Vec<Token>,
-    sessions: Mutex<HashMap<String, Session>>,
+    sessions: Mutex<HashMap<String, SessionState>>,
 }
 
 /// The session cookie's name.
@@ -166,24 +168,6 @@ impl Access {
     }
 }
 
-/// The scope a route needs; `None` for the open ones (health, the page, its assets, signing in).
-fn required(method: &Method, path: &str) -> Option<Scope> {
-    let open = ["/", "/healthz", "/readyz", "/api/session", "/openapi.json"];
-    if open.contains(&path) || path.starts_with("/static/") {
-        return None;
-    }
-    if path == "/classify" || path == "/multigrasp" || (path == "/api/models" && method == Method::GET) {
-        return Some(Scope::Infer);
-    }
-    if path.starts_with("/api/models") || path == "/metrics" {
-        return Some(Scope::Admin);
-    }
-    if method == Method::DELETE {
-        return Some(Scope::Admin);
-    }
-    Some(Scope::Annotate)
-}
-
 fn cookie_value<'a>(req: &'a Request, name: &str) -> Option<&'a str> {
     req.headers()
         .get_all(header::COOKIE)
@@ -202,54 +186,90 @@ fn forbidden(detail: String) -> Response {
     AppError::new(StatusCode::FORBIDDEN, "Forbidden", detail).into_response()
 }
 
-/// The middleware: lets a request through if its credential's scope covers the route.
-pub async fn require(State(state): State<AppState>, req: Request, next: Next) -> Response {
-    let access = state.access();
-    let Some(need) = required(req.method(), req.uri().path()) else { return next.run(req).await };
-    if !access.enabled() {
-        return next.run(req).await;
-    }
+/// Who sent the request (the token's or the session's name, and its scope), or the 401/403 that
+/// refuses it: no or an unknown credential, or a session's change without its CSRF token.
+fn credential(access: &Access, req: &Request) -> Result<(String, Scope), Response> {
     let bearer = req.headers().get(header::AUTHORIZATION).and_then(|v| v.to_str().ok());
-    let (name, scope) = if let Some(auth) = bearer {
+    if let Some(auth) = bearer {
         let Some(secret) = auth.strip_prefix("Bearer ") else {
-            return unauthorized("the Authorization header must be `Bearer SECRET`");
+            return Err(unauthorized("the Authorization header must be `Bearer SECRET`"));
         };
-        match access.token(secret.trim()).and_then(|t| t.scope().map(|s| (t.name.clone(), s))) {
-            Some(found) => found,
-            None => return unauthorized("unknown API token"),
-        }
-    } else if let Some(id) = cookie_value(&req, COOKIE) {
-        let session = access.sessions.lock().ok().and_then(|s| s.get(id).cloned());
-        let Some(session) = session else { return unauthorized("the session has expired; sign in again") };
-        let safe = matches!(*req.method(), Method::GET | Method::HEAD | Method::OPTIONS);
-        let csrf = req.headers().get(CSRF_HEADER).and_then(|v| v.to_str().ok());
-        if !safe && !csrf.is_some_and(|c| same(c, &session.csrf)) {
-            return forbidden(format!(
-                "a {} with a session cookie needs the session's {CSRF_HEADER} header",
-                req.method()
-            ));
-        }
-        (session.name, session.scope)
-    } else {
-        return unauthorized("this server needs an API token: send `Authorization: Bearer SECRET`");
-    };
-    if scope < need {
-        let path = req.uri().path().to_string();
-        tracing::info!(token = %name, %path, "refused: scope too low");
-        return forbidden(format!("token {name:?} has scope {scope:?}; {} {path} needs {need:?}", req.method()));
+        return access
+            .token(secret.trim())
+            .and_then(|t| t.scope().map(|s| (t.name.clone(), s)))
+            .ok_or_else(|| unauthorized("unknown API token"));
     }
-    next.run(req).await
+    let Some(id) = cookie_value(req, COOKIE) else {
+        return Err(unauthorized("this server needs an API token: send `Authorization: Bearer SECRET`"));
+    };
+    let session = access.sessions.lock().ok().and_then(|s| s.get(id).cloned());
+    let Some(session) = session else { return Err(unauthorized("the session has expired; sign in again")) };
+    let safe = matches!(*req.method(), Method::GET | Method::HEAD | Method::OPTIONS);
+    let csrf = req.headers().get(CSRF_HEADER).and_then(|v| v.to_str().ok());
+    if !safe && !csrf.is_some_and(|c| same(c, &session.csrf)) {
+        return Err(forbidden(format!(
+            "a {} with a session cookie needs the session's {CSRF_HEADER} header",
+            req.method()
+        )));
+    }
+    Ok((session.name, session.scope))
 }
 
-/// Body of `POST /api/session`.
-#[derive(Deserialize)]
-pub struct SignIn {
-    /// An API token's secret.
-    token: String,
+/// Lets a request through if the server is open or its credential's scope covers `need`;
+/// otherwise the 401 or 403 to answer.
+fn check(access: &Access, need: Scope, req: &Request) -> Result<(), Response> {
+    if !access.enabled() {
+        return Ok(());
+    }
+    let (name, scope) = credential(access, req)?;
+    if scope < need {
+        let path = req.uri().path();
+        tracing::info!(token = %name, %path, "refused: scope too low");
+        return Err(forbidden(format!("token {name:?} has scope {scope:?}; {} {path} needs {need:?}", req.method())));
+    }
+    Ok(())
 }
 
-/// `POST /api/session` (`{"token"}`): a browser session with that token's scope. Answers the
-/// CSRF token to send as `X-CSRF-Token` and sets the HttpOnly, SameSite=Strict cookie.
+/// The middleware of one scope's routes: the request goes on if its credential covers `need`.
+async fn require(State((state, need)): State<(AppState, Scope)>, req: Request, next: Next) -> Response {
+    match check(state.access(), need, &req) {
+        Ok(()) => next.run(req).await,
+        Err(refused) => refused,
+    }
+}
+
+/// Puts every route of `routes` behind `need`. A route layer: it runs once a route has matched
+/// (before the handler's extractors), so requests the router does not serve reach the fallbacks
+/// below instead.
+pub(super) fn guard(routes: Router<AppState>, state: &AppState, need: Scope) -> Router<AppState> {
+    routes.route_layer(axum::middleware::from_fn_with_state((state.clone(), need), require))
+}
+
+/// What a request the router does not serve (an unknown path, or a guarded path with another
+/// method) needs before it is told so: any valid credential. Strangers get the 401 that every
+/// guarded route answers them, and learn nothing about which paths exist.
+const UNSERVED: Scope = Scope::Infer;
+
+/// The router's fallback: 404 problem+json, behind [`UNSERVED`].
+pub(super) async fn no_route(State(state): State<AppState>, req: Request) -> Response {
+    match check(state.access(), UNSERVED, &req) {
+        Ok(()) => AppError::not_found("no such route").into_response(),
+        Err(refused) => refused,
+    }
+}
+
+/// A guarded path's answer to a method it does not have: an empty 405 (axum adds `Allow`),
+/// behind [`UNSERVED`].
+pub(super) async fn no_method(State(state): State<AppState>, req: Request) -> Response {
+    match check(state.access(), UNSERVED, &req) {
+        Ok(()) => StatusCode::METHOD_NOT_ALLOWED.into_response(),
+        Err(refused) => refused,
+    }
+}
+
+/// `POST /api/session` ([`SignIn`]): a browser session with that token's scope. Answers the
+/// [`Session`] with the CSRF token to send as `X-CSRF-Token` and sets the HttpOnly,
+/// SameSite=Strict cookie.
 pub async fn sign_in(
     State(state): State<AppState>,
     body: Result<Json<SignIn>, axum::extract::rejection::JsonRejection>,
@@ -257,7 +277,8 @@ pub async fn sign_in(
     let Json(req) = body?;
     let access = state.access();
     if !access.enabled() {
-        return Ok(Json(json!({"name": null, "scope": "admin", "csrf": null, "open": true})).into_response());
+        let open = Session { csrf: None, name: None, open: true, scope: Scope::Admin };
+        return Ok(Json(open).into_response());
     }
     let Some(token) = access.token(req.token.trim()) else {
         return Ok(unauthorized("unknown API token"));
@@ -268,9 +289,10 @@ pub async fn sign_in(
         .sessions
         .lock()
         .map_err(|_| AppError::internal("session lock poisoned"))?
-        .insert(id.clone(), Session { name: token.name.clone(), scope, csrf: csrf.clone() });
+        .insert(id.clone(), SessionState { name: token.name.clone(), scope, csrf: csrf.clone() });
     let cookie = format!("{COOKIE}={id}; HttpOnly; SameSite=Strict; Path=/");
-    let mut res = Json(json!({"name": token.name, "scope": scope, "csrf": csrf, "open": false})).into_response();
+    let answer = Session { csrf: Some(csrf), name: Some(token.name.clone()), open: false, scope };
+    let mut res = Json(answer).into_response();
     res.headers_mut().insert(header::SET_COOKIE, HeaderValue::from_str(&cookie).map_err(AppError::internal)?);
     Ok(res)
 }
@@ -279,17 +301,28 @@ pub async fn sign_in(
 mod tests {
     use super::*;
 
+    /// The scope of the route serving `method path` (a template, as the router declares it).
+    fn scope_of(method: Method, path: &str) -> Option<Scope> {
+        let all = crate::web::routes();
+        let e = all.iter().find(|e| e.method == method && e.path == path);
+        e.unwrap_or_else(|| panic!("no route {method} {path}")).scope
+    }
+
     #[test]
     fn routes_need_the_documented_scopes() {
         let g = Method::GET;
-        assert_eq!(required(&g, "/healthz"), None);
-        assert_eq!(required(&g, "/static/annotator.js"), None);
-        assert_eq!(required(&Method::POST, "/classify"), Some(Scope::Infer));
-        assert_eq!(required(&g, "/api/models"), Some(Scope::Infer));
-        assert_eq!(required(&g, "/api/scenes"), Some(Scope::Annotate));
-        assert_eq!(required(&Method::PUT, "/api/scenes/3/labels"), Some(Scope::Annotate));
-        assert_eq!(required(&Method::DELETE, "/api/scenes/3"), Some(Scope::Admin));
-        assert_eq!(required(&Method::POST, "/api/models/reload"), Some(Scope::Admin));
+        assert_eq!(scope_of(g.clone(), "/healthz"), None);
+        assert_eq!(scope_of(g.clone(), "/static/{file}"), None);
+        assert_eq!(scope_of(Method::POST, "/api/session"), None);
+        assert_eq!(scope_of(Method::POST, "/classify"), Some(Scope::Infer));
+        assert_eq!(scope_of(Method::POST, "/multigrasp"), Some(Scope::Infer));
+        assert_eq!(scope_of(g.clone(), "/api/models"), Some(Scope::Infer));
+        assert_eq!(scope_of(g.clone(), "/api/scenes"), Some(Scope::Annotate));
+        assert_eq!(scope_of(Method::PUT, "/api/scenes/{id}/labels"), Some(Scope::Annotate));
+        assert_eq!(scope_of(Method::POST, "/api/scenes/{id}/classify"), Some(Scope::Annotate));
+        assert_eq!(scope_of(Method::DELETE, "/api/scenes/{id}"), Some(Scope::Admin));
+        assert_eq!(scope_of(Method::POST, "/api/models/reload"), Some(Scope::Admin));
+        assert_eq!(scope_of(g, "/metrics"), Some(Scope::Admin));
         assert!(Scope::Admin > Scope::Annotate && Scope::Annotate > Scope::Infer);
     }
 

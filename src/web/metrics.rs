@@ -8,7 +8,7 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use axum::extract::{Request, State};
+use axum::extract::{MatchedPath, Request, State};
 use axum::http::{HeaderValue, header};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
@@ -146,31 +146,23 @@ fn request_id(req: &Request, metrics: &Metrics) -> String {
         .unwrap_or_else(|| metrics.request_id())
 }
 
-/// The route of a path as a bounded label: ids become `{id}`, file names `{file}`.
-fn route_label(path: &str) -> String {
-    let parts: Vec<&str> = path.split('/').collect();
-    let known =
-        ["", "api", "scenes", "labels", "import", "status", "classify", "multigrasp", "models", "reload", "session"];
-    let mut out = Vec::with_capacity(parts.len());
-    for (i, p) in parts.iter().enumerate() {
-        out.push(if p.chars().all(|c| c.is_ascii_digit()) && !p.is_empty() {
-            "{id}"
-        } else if known.contains(p) || (i == 1 && ["healthz", "readyz", "metrics", "static"].contains(p)) {
-            p
-        } else {
-            "{file}"
-        });
-    }
-    out.join("/")
+/// The route label of requests the router does not serve (the fallback's 404s).
+pub const UNMATCHED: &str = "unmatched";
+
+/// A request's route label: the path template the router matched (`/api/scenes/{id}`), or
+/// [`UNMATCHED`]; the labels are bounded by the route table whatever clients send.
+fn route_label(matched: Option<&MatchedPath>) -> String {
+    matched.map_or(UNMATCHED, MatchedPath::as_str).to_string()
 }
 
-/// The middleware: request id, timeout, duration by route and status.
-pub async fn track(State(state): State<AppState>, req: Request, next: Next) -> Response {
+/// The middleware: request id, timeout, duration by route and status. Layered on the router
+/// (`Router::layer` runs after routing), so it sees the [`MatchedPath`] of the request.
+pub async fn track(State(state): State<AppState>, matched: Option<MatchedPath>, req: Request, next: Next) -> Response {
     let started = Instant::now();
     let metrics = state.metrics();
     let id = request_id(&req, metrics);
     let method = req.method().as_str().to_string();
-    let route = route_label(req.uri().path());
+    let route = route_label(matched.as_ref());
     let timeout = state.config().request_timeout;
     let span = tracing::info_span!("request", request_id = %id, %method, %route);
     let mut res = match tokio::time::timeout(timeout, tracing::Instrument::instrument(next.run(req), span)).await {
@@ -215,10 +207,6 @@ mod tests {
         assert!(text.contains("grasplab_inference_seconds_bucket{le=\"0.25\"} 1"));
         assert!(text.contains("grasplab_inference_queue_depth 2") && text.contains("grasplab_models_loaded 1"));
         assert_ne!(m.request_id(), m.request_id());
-        assert_eq!(route_label("/api/scenes/12/labels"), "/api/scenes/{id}/labels");
-        assert_eq!(route_label("/api/scenes/12/ir.png"), "/api/scenes/{id}/{file}");
-        assert_eq!(route_label("/static/editor.js"), "/static/{file}");
-        assert_eq!(route_label("/multigrasp"), "/multigrasp");
-        assert_eq!(route_label("/wp-admin/x.php"), "/{file}/{file}");
+        assert_eq!(route_label(None), "unmatched");
     }
 }

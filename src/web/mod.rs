@@ -11,6 +11,7 @@ pub mod openapi;
 mod pages;
 mod queue;
 mod scenes;
+pub mod wire;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -19,9 +20,10 @@ use std::sync::{Arc, RwLock};
 
 use axum::Router;
 use axum::extract::{DefaultBodyLimit, State};
-use axum::http::StatusCode;
+use axum::handler::Handler;
+use axum::http::{Method, StatusCode};
 use axum::response::IntoResponse;
-use axum::routing::{get, post, put};
+use axum::routing::{MethodRouter, delete, get, post, put};
 use serde_json::json;
 use tokio::net::TcpListener;
 use tokio::sync::Semaphore;
@@ -271,31 +273,117 @@ impl AppState {
     }
 }
 
+/// One route the router serves.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Endpoint {
+    /// The method.
+    pub method: Method,
+    /// The path template as the router matches it, e.g. `/api/scenes/{id}`.
+    pub path: &'static str,
+    /// The scope a credential needs; `None` for the public routes.
+    pub scope: Option<auth::Scope>,
+}
+
+/// The routes of one scope as declared: the router's part and the list of what it serves.
+struct Routes {
+    scope: Option<auth::Scope>,
+    router: Router<AppState>,
+    served: Vec<(Method, &'static str)>,
+}
+
+impl Routes {
+    fn new(scope: Option<auth::Scope>) -> Self {
+        Self { scope, router: Router::new(), served: Vec::new() }
+    }
+
+    fn on(mut self, method: Method, path: &'static str, handler: MethodRouter<AppState>) -> Self {
+        self.served.push((method, path));
+        self.router = self.router.route(path, handler);
+        self
+    }
+
+    fn get<H: Handler<T, AppState>, T: 'static>(self, path: &'static str, handler: H) -> Self {
+        self.on(Method::GET, path, get(handler))
+    }
+
+    fn post<H: Handler<T, AppState>, T: 'static>(self, path: &'static str, handler: H) -> Self {
+        self.on(Method::POST, path, post(handler))
+    }
+
+    fn put<H: Handler<T, AppState>, T: 'static>(self, path: &'static str, handler: H) -> Self {
+        self.on(Method::PUT, path, put(handler))
+    }
+
+    fn delete<H: Handler<T, AppState>, T: 'static>(self, path: &'static str, handler: H) -> Self {
+        self.on(Method::DELETE, path, delete(handler))
+    }
+}
+
+/// The route table, written once: every route, grouped by the scope it needs (scopes nest, see
+/// [`auth`]). [`router`] and [`routes`] are both built from it; `GET /metrics` labels requests
+/// by the matched template, and `tests/api/openapi.rs` holds the OpenAPI document to it.
+fn table() -> [Routes; 4] {
+    use auth::Scope::{Admin, Annotate, Infer};
+    [
+        Routes::new(None)
+            .get("/", pages::index)
+            .get("/static/{file}", pages::asset)
+            .get("/healthz", || async { "ok" })
+            .get("/readyz", readyz)
+            .post("/api/session", auth::sign_in)
+            .get("/openapi.json", openapi::serve),
+        Routes::new(Some(Infer))
+            .post("/classify", inference::classify)
+            .post("/multigrasp", inference::multigrasp)
+            .get("/api/models", inference::list_models),
+        Routes::new(Some(Annotate))
+            .get("/api/scenes", scenes::list)
+            .post("/api/scenes", scenes::upload)
+            .get("/api/scenes/{id}", scenes::show)
+            .put("/api/scenes/{id}/status", scenes::set_status)
+            .get("/api/scenes/{id}/labels", labels::get)
+            .put("/api/scenes/{id}/labels", labels::put)
+            .post("/api/scenes/{id}/labels/import", labels::import)
+            .get("/api/scenes/{id}/{file}", scenes::image)
+            .post("/api/scenes/{id}/classify", inference::scene_classify)
+            .post("/api/scenes/{id}/multigrasp", inference::scene_multigrasp),
+        Routes::new(Some(Admin))
+            .delete("/api/scenes/{id}", scenes::delete)
+            .get("/metrics", metrics::render)
+            .post("/api/models/reload", inference::reload_models),
+    ]
+}
+
+/// Every route the router serves, with the scope it needs.
+pub fn routes() -> Vec<Endpoint> {
+    table()
+        .into_iter()
+        .flat_map(|r| {
+            let scope = r.scope;
+            r.served.into_iter().map(move |(method, path)| Endpoint { method, path, scope })
+        })
+        .collect()
+}
+
 /// The router with every route; tests drive it in-process.
+///
+/// One sub-router per scope, each behind its scope's route layer, merged; the public routes stay
+/// open. Requests the router does not serve (unknown paths: 404 problem+json; a guarded path with
+/// another method: 405) need a valid credential first, as they did when access control ran
+/// before routing.
 pub fn router(state: AppState) -> Router {
     let max_body = state.config().max_body;
-    Router::new()
-        .route("/", get(pages::index))
-        .route("/static/{file}", get(pages::asset))
-        .route("/healthz", get(|| async { "ok" }))
-        .route("/readyz", get(readyz))
-        .route("/api/session", post(auth::sign_in))
-        .route("/metrics", get(metrics::render))
-        .route("/openapi.json", get(openapi::serve))
-        .route("/api/scenes", get(scenes::list).post(scenes::upload))
-        .route("/api/scenes/{id}", get(scenes::show).delete(scenes::delete))
-        .route("/api/scenes/{id}/status", put(scenes::set_status))
-        .route("/api/scenes/{id}/labels", get(labels::get).put(labels::put))
-        .route("/api/scenes/{id}/labels/import", post(labels::import))
-        .route("/api/scenes/{id}/{file}", get(scenes::image))
-        .route("/api/scenes/{id}/classify", post(inference::scene_classify))
-        .route("/api/scenes/{id}/multigrasp", post(inference::scene_multigrasp))
-        .route("/api/models", get(inference::list_models))
-        .route("/api/models/reload", post(inference::reload_models))
-        .route("/classify", post(inference::classify))
-        .route("/multigrasp", post(inference::multigrasp))
-        .fallback(|| async { AppError::not_found("no such route") })
-        .layer(axum::middleware::from_fn_with_state(state.clone(), auth::require))
+    let (mut public, mut guarded) = (Router::new(), Router::new());
+    for routes in table() {
+        match routes.scope {
+            None => public = public.merge(routes.router),
+            Some(need) => guarded = guarded.merge(auth::guard(routes.router, &state, need)),
+        }
+    }
+    guarded
+        .method_not_allowed_fallback(auth::no_method)
+        .merge(public)
+        .fallback(auth::no_route)
         .layer(axum::middleware::from_fn_with_state(state.clone(), metrics::track))
         .layer(DefaultBodyLimit::max(max_body))
         .layer(tower_http::trace::TraceLayer::new_for_http())

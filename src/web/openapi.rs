@@ -1,8 +1,9 @@
 //! The OpenAPI 3.1 description of the HTTP API, served at `GET /openapi.json`.
 //!
-//! Written out here as one document (the handlers build their JSON as values, so there are no
-//! response structs to derive schemas from); `tests/api/openapi.rs` checks live responses of
-//! every endpoint against it, so it cannot drift from what the server answers.
+//! Written out here by hand as one document; the bodies it describes are the types of
+//! [`wire`](super::wire). `tests/api/openapi.rs` holds it to the server: its paths and methods
+//! must be exactly those of [`routes`](super::routes) (what the router serves), and live
+//! responses of every endpoint must match it, so it cannot drift from what the server answers.
 
 use axum::Json;
 use serde_json::{Value, json};

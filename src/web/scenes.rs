@@ -6,30 +6,16 @@ use axum::extract::rejection::{JsonRejection, PathRejection};
 use axum::extract::{Multipart, Path, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use serde::{Deserialize, Serialize};
 
+use super::wire::{Scene, SceneTree, StatusBody};
 use super::{AppError, AppState};
 use crate::ingest::{self, SceneInput};
-use crate::store::{GroundTruthState, SceneInfo, SceneStatus};
-
-/// One folder of the scene tree.
-#[derive(Serialize)]
-pub struct Folder {
-    name: String,
-    scenes: Vec<SceneInfo>,
-}
+use crate::store::GroundTruthState;
 
 /// `GET /api/scenes`: folders → scenes.
-pub async fn list(State(state): State<AppState>) -> Result<Json<serde_json::Value>, AppError> {
+pub async fn list(State(state): State<AppState>) -> Result<Json<SceneTree>, AppError> {
     let scenes = state.blocking(|s| Ok(s.scenes()?)).await?;
-    let mut folders: Vec<Folder> = Vec::new();
-    for scene in scenes {
-        match folders.last_mut() {
-            Some(f) if f.name == scene.folder => f.scenes.push(scene),
-            _ => folders.push(Folder { name: scene.folder.clone(), scenes: vec![scene] }),
-        }
-    }
-    Ok(Json(serde_json::json!({ "folders": folders })))
+    Ok(Json(SceneTree::from_scenes(scenes)))
 }
 
 /// A multipart field as UTF-8 text (422 naming the field otherwise).
@@ -92,7 +78,7 @@ pub async fn upload(State(state): State<AppState>, mut multipart: Multipart) -> 
 pub async fn show(
     State(state): State<AppState>,
     id: Result<Path<i64>, PathRejection>,
-) -> Result<Json<SceneInfo>, AppError> {
+) -> Result<Json<Scene>, AppError> {
     let Path(id) = id?;
     Ok(Json(state.blocking(move |s| Ok(s.scene(id)?)).await?))
 }
@@ -107,18 +93,12 @@ pub async fn delete(
     Ok(StatusCode::NO_CONTENT)
 }
 
-/// Body of `PUT /api/scenes/{id}/status`.
-#[derive(Deserialize)]
-pub struct StatusBody {
-    status: SceneStatus,
-}
-
 /// `PUT /api/scenes/{id}/status` with `{"status": "unlabeled"|"in_progress"|"done"}`.
 pub async fn set_status(
     State(state): State<AppState>,
     id: Result<Path<i64>, PathRejection>,
     body: Result<Json<StatusBody>, JsonRejection>,
-) -> Result<Json<SceneInfo>, AppError> {
+) -> Result<Json<Scene>, AppError> {
     let Path(id) = id?;
     let Json(body) = body?;
     Ok(Json(state.blocking(move |s| Ok(s.set_status(id, body.status)?)).await?))

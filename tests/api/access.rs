@@ -180,3 +180,73 @@ async fn an_online_backup_restores_every_label() {
     assert_eq!(got.len(), 1);
     assert!(store.image(id, "ir").unwrap().is_some());
 }
+
+#[tokio::test]
+async fn every_guarded_route_refuses_strangers_and_lower_scopes() {
+    let server = Server::with_config(|c| c.tokens = tokens());
+    let secrets = [(INFER, Scope::Infer), (ANNOTATE, Scope::Annotate), (ADMIN, Scope::Admin)];
+    for e in grasplab::web::routes() {
+        let uri = e.path.replace("{id}", "1").replace("{file}", "ir.png");
+        let method = e.method.as_str();
+        let stranger = call(&server, method, &uri, None, &[]).await;
+        let Some(need) = e.scope else {
+            assert_ne!(stranger.status, StatusCode::UNAUTHORIZED, "{method} {uri} is public");
+            continue;
+        };
+        stranger.problem(401);
+        assert!(stranger.headers.get(header::WWW_AUTHENTICATE).is_some(), "{method} {uri}");
+        for (secret, scope) in secrets {
+            let r = call(&server, method, &uri, Some(secret), &[]).await;
+            if scope < need {
+                let p = r.problem(403);
+                assert!(p["detail"].as_str().unwrap().contains(&format!("{need:?}")), "{p}");
+            } else {
+                assert_ne!(r.status, StatusCode::FORBIDDEN, "{scope:?} {method} {uri}");
+                assert_ne!(r.status, StatusCode::UNAUTHORIZED, "{scope:?} {method} {uri}");
+            }
+        }
+    }
+}
+
+#[tokio::test]
+async fn requests_the_router_does_not_serve_need_a_credential_too() {
+    let server = Server::with_config(|c| c.tokens = tokens());
+    // An unknown path, and a guarded path with a method it does not have: strangers get the 401
+    // every guarded route gives them.
+    call(&server, "GET", "/wp-admin/x.php", None, &[]).await.problem(401);
+    call(&server, "PATCH", "/api/scenes", None, &[]).await.problem(401);
+    // With a credential, what is (not) there.
+    let p = call(&server, "GET", "/wp-admin/x.php", Some(INFER), &[]).await.problem(404);
+    assert_eq!(p["detail"], "no such route");
+    assert_eq!(call(&server, "PATCH", "/api/scenes", Some(ANNOTATE), &[]).await.status, StatusCode::METHOD_NOT_ALLOWED);
+    // A public path with another method stays open.
+    assert_eq!(call(&server, "POST", "/healthz", None, &[]).await.status, StatusCode::METHOD_NOT_ALLOWED);
+}
+
+#[tokio::test]
+async fn metrics_label_requests_by_the_route_they_matched() {
+    let server = Server::new();
+    server.get("/api/scenes/abc").await.problem(400);
+    server.get("/api/scenes/7/labels").await.problem(404);
+    server.get("/wp-admin/x.php").await.problem(404);
+    server.get("/static/../../etc/passwd").await.problem(404);
+    assert_eq!(server.raw("POST", "/healthz", "text/plain", vec![]).await.status, StatusCode::METHOD_NOT_ALLOWED);
+    let text = String::from_utf8(server.get("/metrics").await.body).unwrap();
+    let count = |route: &str, status: u16| {
+        let key = format!(
+            "grasplab_http_request_duration_seconds_count{{method=\"{}\",route=\"{route}\",status=\"{status}\"}}",
+            if status == 405 { "POST" } else { "GET" }
+        );
+        text.lines().find_map(|l| l.strip_prefix(&key)).map(|n| n.trim().to_string())
+    };
+    assert_eq!(count("/api/scenes/{id}", 400).as_deref(), Some("1"), "{text}");
+    assert_eq!(count("/api/scenes/{id}/labels", 404).as_deref(), Some("1"), "{text}");
+    assert_eq!(count("unmatched", 404).as_deref(), Some("2"), "{text}");
+    assert_eq!(count("/healthz", 405).as_deref(), Some("1"), "{text}");
+    // Only templates of the route table (and `unmatched`) are labels.
+    let templates: Vec<&str> = grasplab::web::routes().iter().map(|e| e.path).collect();
+    for line in text.lines().filter(|l| l.starts_with("grasplab_http_request_duration_seconds_count")) {
+        let route = line.split("route=\"").nth(1).and_then(|r| r.split('"').next()).unwrap();
+        assert!(route == "unmatched" || templates.contains(&route), "{line}");
+    }
+}

@@ -1,6 +1,8 @@
 //! Live responses of every endpoint checked against `/openapi.json`: status documented for the
 //! path and method, content type documented, and the JSON body valid against the schema.
 
+use std::collections::BTreeSet;
+
 use axum::http::StatusCode;
 use serde_json::{Value, json};
 
@@ -158,4 +160,82 @@ async fn live_responses_match_the_openapi_document() {
     // The validator itself catches a wrong body.
     let wrong = json!({"model": "m", "scores": [{"x": 1}]});
     assert!(check(&doc, &json!({"$ref": "#/components/schemas/Scores"}), &wrong, "body").is_err());
+}
+
+/// A request for `e`'s path with its parameters filled in.
+fn probe(e: &grasplab::web::Endpoint) -> axum::http::Request<axum::body::Body> {
+    let uri = e.path.replace("{id}", "424242").replace("{file}", "ir.png");
+    axum::http::Request::builder().method(e.method.clone()).uri(uri).body(axum::body::Body::empty()).unwrap()
+}
+
+#[tokio::test]
+async fn the_document_lists_exactly_the_routes_the_router_serves() {
+    let server = Server::new();
+    let doc = server.get("/openapi.json").await.json();
+    let verbs = ["get", "put", "post", "delete", "patch", "head", "options", "trace"];
+    let documented: BTreeSet<(String, String)> = doc["paths"]
+        .as_object()
+        .unwrap()
+        .iter()
+        .flat_map(|(path, item)| {
+            let ops = item.as_object().unwrap().keys().filter(|k| verbs.contains(&k.as_str()));
+            ops.map(move |m| (m.clone(), path.clone()))
+        })
+        .collect();
+    let routes = grasplab::web::routes();
+    let served: BTreeSet<(String, String)> =
+        routes.iter().map(|e| (e.method.as_str().to_lowercase(), e.path.to_string())).collect();
+    assert_eq!(served.len(), routes.len(), "a route is declared twice");
+    let undocumented: Vec<_> = served.difference(&documented).collect();
+    assert!(undocumented.is_empty(), "served but not in /openapi.json: {undocumented:?}");
+    let unserved: Vec<_> = documented.difference(&served).collect();
+    assert!(unserved.is_empty(), "in /openapi.json but not served: {unserved:?}");
+
+    // The list is what the router serves: each route, filled in, reaches a handler — not the
+    // fallback's 404 nor another method's 405.
+    for e in &routes {
+        let r = server.send(probe(e)).await;
+        assert_ne!(r.status, StatusCode::METHOD_NOT_ALLOWED, "{} {}", e.method, e.path);
+        if r.status == StatusCode::NOT_FOUND {
+            assert_ne!(r.json()["detail"], "no such route", "{} {}", e.method, e.path);
+        }
+    }
+    // What the fallback and a missing method answer, for the probe above to tell them apart.
+    assert_eq!(server.get("/api/no/such/route").await.problem(404)["detail"], "no such route");
+    let other = server.raw("PATCH", "/api/scenes", "application/json", vec![]).await;
+    assert_eq!(other.status, StatusCode::METHOD_NOT_ALLOWED);
+    assert!(other.headers.get(axum::http::header::ALLOW).is_some());
+}
+
+#[tokio::test]
+async fn answers_read_back_as_the_wire_types() {
+    use grasplab::web::wire;
+    let server = Server::new();
+    server.state.load_models().await.unwrap();
+    let id = ridge_scene(&server).await["id"].as_i64().unwrap();
+    let uri = format!("/api/scenes/{id}/labels");
+    let put = wire::LabelsPut {
+        version: 0,
+        labels: vec![wire::LabelInput {
+            class: grasplab::labels::LabelClass::Positive,
+            points: [[30.0, 20.0], [46.0, 20.0], [46.0, 28.0], [30.0, 28.0]],
+        }],
+    };
+    let saved = server.json("PUT", &uri, &serde_json::to_value(&put).unwrap()).await;
+    assert_eq!(saved.status, StatusCode::OK, "{}", String::from_utf8_lossy(&saved.body));
+    let saved: grasplab::labels::LabelJson = serde_json::from_value(saved.json()["labels"][0].clone()).unwrap();
+    assert_eq!((saved.class, saved.points), (put.labels[0].class, put.labels[0].points));
+
+    let poses = json!({"poses": [{"x": 40, "y": 30, "theta": 0.0}], "model": "grasp-depth"});
+    let r = server.json("POST", &format!("/api/scenes/{id}/classify"), &poses).await;
+    let scores: wire::Scores = serde_json::from_slice(&r.body).unwrap();
+    assert_eq!((scores.model.as_str(), scores.scores.len()), ("grasp-depth", 1));
+    // The typed answer writes back the very bytes the server sent.
+    assert_eq!(serde_json::to_vec(&scores).unwrap(), r.body);
+
+    let r = server.json("POST", &format!("/api/scenes/{id}/multigrasp"), &json!({"model": "grasp-depth"})).await;
+    let mg: wire::Multigrasp = serde_json::from_slice(&r.body).unwrap();
+    assert_eq!(mg.model, "grasp-depth");
+    assert!(mg.patches > 0 && mg.timings_ms.decode.is_some() && mg.timings_ms.total.is_some());
+    assert_eq!(serde_json::to_vec(&mg).unwrap(), r.body);
 }
