@@ -142,6 +142,10 @@ pub fn document() -> Value {
         },
         "security": [{"bearer": []}, {}],
         "paths": {
+            "/": {"get": op("the annotator's page", "200", json!({"description": "HTML page", "content": {"text/html": {"schema": {"type": "string"}}}}), &[], json!({}))},
+            "/static/{file}": {"get": op("the annotator's scripts and styles: annotator.js, editor.js, annotator.css", "200",
+                json!({"description": "JavaScript or CSS", "content": {"text/javascript": {"schema": {"type": "string"}}, "text/css": {"schema": {"type": "string"}}}}), &["404"],
+                json!({"parameters": [{"name": "file", "in": "path", "required": true, "schema": {"type": "string"}}]}))},
             "/healthz": {"get": op("alive", "200", text.clone(), &[], json!({}))},
             "/readyz": {"get": op("ready: schema current and models loaded", "200", json_body("Ready"), &[], json!({"responses": {"503": json_body("Ready")}}))},
             "/metrics": {"get": op("Prometheus metrics", "200", text, &["401", "403"], json!({}))},
