@@ -1,8 +1,9 @@
 //! The OpenAPI 3.1 description of the HTTP API, served at `GET /openapi.json`.
 //!
-//! Written out here as one document (the handlers build their JSON as values, so there are no
-//! response structs to derive schemas from); `tests/api/openapi.rs` checks live responses of
-//! every endpoint against it, so it cannot drift from what the server answers.
+//! Written out here by hand as one document; the bodies it describes are the types of
+//! [`wire`](super::wire). `tests/api/openapi.rs` holds it to the server: its paths and methods
+//! must be exactly those of [`routes`](super::routes) (what the router serves), and live
+//! responses of every endpoint must match it, so it cannot drift from what the server answers.
 
 use axum::Json;
 use serde_json::{Value, json};
@@ -141,6 +142,10 @@ pub fn document() -> Value {
         },
         "security": [{"bearer": []}, {}],
         "paths": {
+            "/": {"get": op("the annotator's page", "200", json!({"description": "HTML page", "content": {"text/html": {"schema": {"type": "string"}}}}), &[], json!({}))},
+            "/static/{file}": {"get": op("the annotator's scripts and styles: annotator.js, editor.js, annotator.css", "200",
+                json!({"description": "JavaScript or CSS", "content": {"text/javascript": {"schema": {"type": "string"}}, "text/css": {"schema": {"type": "string"}}}}), &["404"],
+                json!({"parameters": [{"name": "file", "in": "path", "required": true, "schema": {"type": "string"}}]}))},
             "/healthz": {"get": op("alive", "200", text.clone(), &[], json!({}))},
             "/readyz": {"get": op("ready: schema current and models loaded", "200", json_body("Ready"), &[], json!({"responses": {"503": json_body("Ready")}}))},
             "/metrics": {"get": op("Prometheus metrics", "200", text, &["401", "403"], json!({}))},
