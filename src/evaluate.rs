@@ -7,9 +7,9 @@ use rayon::prelude::*;
 
 use crate::classifier::{ClassifierError, Model, PatchPose};
 use crate::dataset::{self, Options, Sample};
-use crate::geometry::angle_diff;
+use crate::geometry::{GraspPose, angle_diff};
 use crate::gripper::Gripper;
-use crate::ground_truth::{self, GRASPABLE_WITHIN_DEG, GRASPABLE_WITHIN_PX, graspable_near};
+use crate::ground_truth::{self, GRASPABLE_WITHIN_DEG, GRASPABLE_WITHIN_PX};
 use crate::multigrasp;
 use crate::patch::{Channel, INPUT_SIZE, Shot};
 use crate::rng::Rng;
@@ -30,14 +30,20 @@ pub enum EvalError {
         /// The failure.
         source: ScoringError,
     },
+    /// Detection failed on a scene.
+    #[error("scene {scene}: {source}")]
+    Detect {
+        /// The scene.
+        scene: i64,
+        /// The failure.
+        source: multigrasp::DetectError,
+    },
 }
 
 /// Thresholds on the success probability (SPEC §7).
 pub const THRESHOLDS: [f64; 3] = [0.5, 0.7, 0.9];
 
-/// The multigrasp thresholds its quality is measured at: the default and the stricter one
-/// SPEC §8 names.
-pub const MULTIGRASP_THRESHOLDS: [f64; 2] = [0.5, 0.7];
+
 
 /// Counts at one threshold.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
@@ -213,52 +219,242 @@ pub fn format_tables(model: &str, r: &Report) -> String {
     out
 }
 
-/// How many of multigrasp's grasps at one threshold are truly graspable.
-#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
-pub struct GraspQuality {
-    /// The multigrasp threshold.
-    pub threshold: f64,
-    /// Grasps returned over all scenes.
-    pub returned: usize,
-    /// Of those, positive under SPEC §3 on the noise-free depth within the tolerances.
-    pub graspable: usize,
+/// The k of P@k (SPEC §9).
+pub const PRECISION_AT: [usize; 3] = [1, 5, 10];
+
+/// One way of finding grasps, as the detection measure runs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Detector {
+    /// `multigrasp::run` with these options.
+    Multigrasp(multigrasp::Options),
+    /// The baseline: the ground-truth processor on the sensor depth (SPEC §3 as it stands),
+    /// its positive poses in a seeded random order with the default suppression, `top_k` of them.
+    GroundTruthOnSensor,
 }
 
-impl GraspQuality {
-    /// The fraction of returned grasps that are graspable (0 with none returned).
-    pub fn fraction(&self) -> f64 {
-        if self.returned == 0 { 0.0 } else { self.graspable as f64 / self.returned as f64 }
+/// How well a detector's grasps hold up against the noise-free depth (SPEC §9).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct DetectionQuality {
+    /// What was measured.
+    pub name: String,
+    /// Scenes with a noise-free depth.
+    pub scenes: usize,
+    /// Grasps returned over all scenes.
+    pub returned: usize,
+    /// Of those, correct: positive under SPEC §3 on the noise-free depth within 2 px and 10°.
+    pub correct: usize,
+    /// For each k of [`PRECISION_AT`]: correct grasps among the k best of each scene, and how
+    /// many grasps that was (fewer where a scene returned fewer than k).
+    pub at_k: [(usize, usize); 3],
+    /// Graspable parts (connected regions of the exact mask) with a correct grasp, and parts.
+    pub covered: (usize, usize),
+    /// Mean time per scene, milliseconds.
+    pub ms_per_scene: f64,
+}
+
+impl DetectionQuality {
+    /// P@k for the i-th k of [`PRECISION_AT`].
+    pub fn precision_at(&self, i: usize) -> f64 {
+        let (hits, of) = self.at_k[i];
+        if of == 0 { 0.0 } else { hits as f64 / of as f64 }
+    }
+
+    /// The share of everything returned that is correct.
+    pub fn precision(&self) -> f64 {
+        if self.returned == 0 { 0.0 } else { self.correct as f64 / self.returned as f64 }
+    }
+
+    /// The share of graspable parts with a correct grasp.
+    pub fn coverage(&self) -> f64 {
+        if self.covered.1 == 0 { 0.0 } else { self.covered.0 as f64 / self.covered.1 as f64 }
     }
 }
 
-/// Multigrasp's quality against exact geometry (issue: within 2 px and 10°): on each scene that
-/// has a noise-free depth (`depth_clean`, synthetic scenes), runs multigrasp at each threshold
-/// and checks every returned grasp with [`graspable_near`].
-pub fn multigrasp_quality(
+/// Connected regions (8-neighbours) of a mask: a region index per pixel (`u32::MAX` outside)
+/// and the number of regions.
+pub fn regions(mask: &[bool], width: usize) -> (Vec<u32>, usize) {
+    let mut label = vec![u32::MAX; mask.len()];
+    let height = mask.len() / width.max(1);
+    let mut n = 0u32;
+    let mut stack = Vec::new();
+    for start in 0..mask.len() {
+        if !mask[start] || label[start] != u32::MAX {
+            continue;
+        }
+        label[start] = n;
+        stack.push(start);
+        while let Some(i) = stack.pop() {
+            let (x, y) = ((i % width) as i64, (i / width) as i64);
+            for (dx, dy) in [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)] {
+                let (qx, qy) = (x + dx, y + dy);
+                if qx < 0 || qy < 0 || qx >= width as i64 || qy >= height as i64 {
+                    continue;
+                }
+                let q = qy as usize * width + qx as usize;
+                if mask[q] && label[q] == u32::MAX {
+                    label[q] = n;
+                    stack.push(q);
+                }
+            }
+        }
+        n += 1;
+    }
+    (label, n as usize)
+}
+
+/// Scores grasps found on one scene against its noise-free depth and adds them to `q`.
+pub fn score_detection(
+    q: &mut DetectionQuality,
+    clean: &crate::imaging::DepthImage,
+    gt: &ground_truth::Params,
+    grasps: &[GraspPose],
+) -> Result<(), ground_truth::GroundTruthError> {
+    let exact = ground_truth::compute(clean, gt, false)?;
+    let (label, parts) = regions(&exact.mask, clean.width as usize);
+    let hits: Vec<Option<(u32, u32)>> = grasps
+        .par_iter()
+        .map(|g| {
+            ground_truth::positive_near(clean, gt, g.x, g.y, g.theta, GRASPABLE_WITHIN_PX, GRASPABLE_WITHIN_DEG)
+        })
+        .collect();
+    q.scenes += 1;
+    q.returned += grasps.len();
+    q.correct += hits.iter().flatten().count();
+    for (i, &k) in PRECISION_AT.iter().enumerate() {
+        let top = &hits[..k.min(hits.len())];
+        q.at_k[i].0 += top.iter().flatten().count();
+        q.at_k[i].1 += top.len();
+    }
+    let mut covered = vec![false; parts];
+    for &(x, y) in hits.iter().flatten() {
+        if let Some(r) = label.get((y * clean.width + x) as usize).filter(|&&r| r != u32::MAX) {
+            covered[*r as usize] = true;
+        }
+    }
+    q.covered.0 += covered.iter().filter(|&&c| c).count();
+    q.covered.1 += parts;
+    Ok(())
+}
+
+/// The baseline detector on one shot (see [`Detector::GroundTruthOnSensor`]).
+pub fn ground_truth_on_sensor(
+    shot: &Shot,
+    top_k: usize,
+    seed: u64,
+) -> Result<Vec<GraspPose>, ground_truth::GroundTruthError> {
+    let gt = ground_truth::Params { fx: shot.fx, gripper: shot.gripper, ..Default::default() };
+    let truth = ground_truth::compute(shot.depth, &gt, true)?;
+    let mut poses: Vec<GraspPose> = Vec::new();
+    for y in 0..truth.height {
+        for x in 0..truth.width {
+            for theta in truth.positive_angles(x, y) {
+                poses.push(GraspPose::new(x as f64, y as f64, theta));
+            }
+        }
+    }
+    let mut rng = Rng::new(seed);
+    for i in (1..poses.len()).rev() {
+        poses.swap(i, rng.below(i + 1));
+    }
+    let mut kept: Vec<(GraspPose, f64)> = Vec::new();
+    for p in poses {
+        if kept.len() == top_k {
+            break;
+        }
+        let close = kept.iter().any(|(k, r)| {
+            (k.x - p.x).hypot(k.y - p.y) < *r
+                && angle_diff(k.theta, p.theta).to_degrees() <= multigrasp::DEFAULT_NMS_DEG
+        });
+        if !close {
+            let z = crate::patch::center_depth(shot.depth, p.x, p.y).unwrap_or(1.0);
+            kept.push((p, shot.fx * shot.gripper.plate_distance / z));
+        }
+    }
+    Ok(kept.into_iter().map(|(p, _)| p).collect())
+}
+
+/// Detection quality on the scenes of `store` that have a noise-free depth, for each detector
+/// (SPEC §9).
+pub fn detection_quality(
     store: &Store,
     model: &Model,
     scene_ids: &[i64],
-    thresholds: &[f64],
-) -> Result<Vec<GraspQuality>, EvalError> {
-    let mut out: Vec<GraspQuality> =
-        thresholds.iter().map(|&t| GraspQuality { threshold: t, ..Default::default() }).collect();
+    detectors: &[(String, Detector)],
+) -> Result<Vec<DetectionQuality>, EvalError> {
+    let mut out: Vec<DetectionQuality> =
+        detectors.iter().map(|(name, _)| DetectionQuality { name: name.clone(), ..Default::default() }).collect();
+    let mut elapsed = vec![0.0f64; detectors.len()];
     for &id in scene_ids {
         let info = store.scene(id)?;
         let Some(clean) = store.clean_depth(&info)? else { continue };
         let images = store.scene_images(&info)?;
         let shot = Shot { depth: &images.depth, ir: images.ir.as_ref(), fx: info.fx, gripper: Gripper::default() };
         let gt = ground_truth::Params { fx: info.fx, ..Default::default() };
-        for q in out.iter_mut() {
-            let params = multigrasp::Params { threshold: q.threshold as f32, ..Default::default() };
-            let found =
-                multigrasp::run(model, &shot, &params).map_err(|e| EvalError::Model { scene: id, source: e })?;
-            q.returned += found.grasps.len();
-            q.graspable += found
-                .grasps
-                .par_iter()
-                .filter(|g| graspable_near(&clean, &gt, g.x, g.y, g.theta, GRASPABLE_WITHIN_PX, GRASPABLE_WITHIN_DEG))
-                .count();
+        for (k, (_, detector)) in detectors.iter().enumerate() {
+            let started = std::time::Instant::now();
+            let model_err = |e: multigrasp::DetectError| EvalError::Detect { scene: id, source: e };
+            let grasps: Vec<GraspPose> = match detector {
+                Detector::Multigrasp(opts) => multigrasp::run(model, &shot, opts)
+                    .map_err(model_err)?
+                    .grasps
+                    .iter()
+                    .map(|g| GraspPose { x: g.x, y: g.y, theta: g.theta })
+                    .collect(),
+                Detector::GroundTruthOnSensor => {
+                    ground_truth_on_sensor(&shot, multigrasp::DEFAULT_TOP_K, id as u64).map_err(|e| model_err(e.into()))?
+                }
+            };
+            elapsed[k] += started.elapsed().as_secs_f64() * 1e3;
+            score_detection(&mut out[k], &clean, &gt, &grasps).map_err(|e| model_err(e.into()))?;
         }
+    }
+    for (q, ms) in out.iter_mut().zip(elapsed) {
+        q.ms_per_scene = if q.scenes == 0 { 0.0 } else { ms / q.scenes as f64 };
     }
     Ok(out)
 }
+
+/// The detection measures as a table.
+pub fn format_detection(rows: &[DetectionQuality]) -> String {
+    let mut out = String::new();
+    let scenes = rows.first().map_or(0, |r| r.scenes);
+    let _ = writeln!(
+        out,
+        "Detection on {scenes} scenes against the noise-free depth (SPEC §9: correct within 2 px and 10°):"
+    );
+    let _ = writeln!(out, "| detector | P@1 | P@5 | P@10 | precision | coverage | returned | ms/scene |");
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|");
+    for r in rows {
+        let _ = writeln!(
+            out,
+            "| {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {:.0} |",
+            r.name,
+            r.precision_at(0),
+            r.precision_at(1),
+            r.precision_at(2),
+            r.precision(),
+            r.coverage(),
+            r.returned,
+            r.ms_per_scene
+        );
+    }
+    out
+}
+
+/// Of the `k` best grasps on a real frame, how many lie on an object: their centre at least
+/// [`ON_OBJECT_M`] nearer than the empty bin `background` there (SPEC §9).
+pub fn on_objects(shot: &Shot, background: &crate::imaging::DepthImage, grasps: &[GraspPose], k: usize) -> (usize, usize) {
+    let top = &grasps[..k.min(grasps.len())];
+    let on = top
+        .iter()
+        .filter(|g| {
+            let z = crate::patch::center_depth(shot.depth, g.x, g.y);
+            let b = crate::patch::center_depth(background, g.x, g.y);
+            matches!((z, b), (Some(z), Some(b)) if b - z >= ON_OBJECT_M)
+        })
+        .count();
+    (on, top.len())
+}
+
+/// How much nearer than the empty bin a grasp centre must be to lie on an object, metres.
+pub const ON_OBJECT_M: f64 = 0.015;

@@ -45,11 +45,52 @@ pub struct Params {
     pub fx: f64,
     /// The angle step `s` in radians.
     pub angle_step: f64,
+    /// What a plate pixel without a reading counts as: [`Holes::Free`] is SPEC §3.
+    pub holes: Holes,
+}
+
+/// What a plate pixel without a depth reading counts as.
+///
+/// SPEC §3 counts it as free space, right for labelling clean depth, where a missing reading
+/// is beyond the sensor's range. On sensor depth a dark or shiny part's surface can drop out
+/// too, and a plate would land on it: inference may count such pixels as blocked instead.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Holes {
+    /// No reading is free space (SPEC §3).
+    #[default]
+    Free,
+    /// No reading may be anything: it blocks a plate.
+    Unknown,
+}
+
+impl Holes {
+    /// The policy of a request's `holes` value.
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "free" => Some(Self::Free),
+            "unknown" => Some(Self::Unknown),
+            _ => None,
+        }
+    }
+
+    /// The unit a pixel without a reading stands for in the free-space test (`≥ threshold`).
+    fn hole_unit(self) -> u32 {
+        match self {
+            Self::Free => u32::MAX,
+            Self::Unknown => 0,
+        }
+    }
 }
 
 impl Default for Params {
     fn default() -> Self {
-        Self { gripper: Gripper::default(), fx: Camera::default().fx, angle_step: DEFAULT_ANGLE_STEP }
+        Self {
+            gripper: Gripper::default(),
+            fx: Camera::default().fx,
+            angle_step: DEFAULT_ANGLE_STEP,
+            holes: Holes::default(),
+        }
     }
 }
 
@@ -402,8 +443,49 @@ pub fn pose_positive(depth: &DepthImage, params: &Params, x: u32, y: u32, theta:
             return false;
         }
         let row = &depth.units[(yy * w) as usize..];
-        row[x0 as usize..=x1 as usize].iter().all(|&q| q == 0 || q as u32 >= t)
+        let hole = params.holes.hole_unit();
+        row[x0 as usize..=x1 as usize].iter().all(|&q| if q == 0 { hole >= t } else { q as u32 >= t })
     })
+}
+
+/// What the exact check says of one pose on a depth image (SPEC §9): whether it is positive
+/// under the params' hole policy, and how much of its plates has no reading.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct PlateCheck {
+    /// Positive: the centre has a reading, every plate pixel is inside the image and every
+    /// plate pixel is free (holes as the policy says).
+    pub clear: bool,
+    /// Share of the plate pixels (inside the image) without a reading, 0 to 1; `None` where
+    /// the centre has no reading, so the plates cannot be sized.
+    pub holes: Option<f64>,
+}
+
+/// The exact check of the pose `(x, y, θ)`, `x`, `y` rounded to the nearest pixel.
+pub fn check_pose(depth: &DepthImage, params: &Params, x: f64, y: f64, theta: f64) -> PlateCheck {
+    let (xi, yi) = (x.round(), y.round());
+    if xi < 0.0 || yi < 0.0 || xi >= depth.width as f64 || yi >= depth.height as f64 {
+        return PlateCheck { clear: false, holes: None };
+    }
+    let (xi, yi) = (xi as u32, yi as u32);
+    let clear = pose_positive(depth, params, xi, yi, theta);
+    let u = depth.units[(yi * depth.width + xi) as usize];
+    if u == 0 {
+        return PlateCheck { clear, holes: None };
+    }
+    let fp = Footprints::build(params, &[(theta.cos(), theta.sin())], u as f64 * depth.scale);
+    let (w, h) = (depth.width as i32, depth.height as i32);
+    let (mut n, mut holes) = (0usize, 0usize);
+    for sp in &fp.spans {
+        let yy = yi as i32 + sp.dy as i32;
+        if yy < 0 || yy >= h {
+            continue;
+        }
+        for xx in (xi as i32 + sp.x0 as i32).max(0)..=(xi as i32 + sp.x1 as i32).min(w - 1) {
+            n += 1;
+            holes += usize::from(depth.units[(yy * w + xx) as usize] == 0);
+        }
+    }
+    PlateCheck { clear, holes: Some(if n == 0 { 0.0 } else { holes as f64 / n as f64 }) }
 }
 
 /// The tolerance of "truly graspable" (SPEC §9): within 2 px and 10° of a positive pose. The
@@ -415,6 +497,20 @@ pub const GRASPABLE_WITHIN_DEG: f64 = 10.0;
 /// Whether the pose `(x, y, θ)` in image pixels is positive under SPEC §3 on `depth` at some
 /// pixel within `px` pixels and some angle within `deg` degrees (1° steps).
 pub fn graspable_near(depth: &DepthImage, params: &Params, gx: f64, gy: f64, gtheta: f64, px: f64, deg: f64) -> bool {
+    positive_near(depth, params, gx, gy, gtheta, px, deg).is_some()
+}
+
+/// The first pixel within `px` pixels of `(x, y)` (row by row) where some angle within `deg`
+/// degrees of `θ` (1° steps) is positive under SPEC §3 on `depth`, if any.
+pub fn positive_near(
+    depth: &DepthImage,
+    params: &Params,
+    gx: f64,
+    gy: f64,
+    gtheta: f64,
+    px: f64,
+    deg: f64,
+) -> Option<(u32, u32)> {
     let r = px.ceil() as i64;
     let (cx, cy) = (gx.round() as i64, gy.round() as i64);
     let steps = deg.floor() as i64;
@@ -428,12 +524,12 @@ pub fn graspable_near(depth: &DepthImage, params: &Params, gx: f64, gy: f64, gth
             for k in -steps..=steps {
                 let theta = gtheta + (k as f64).to_radians();
                 if pose_positive(depth, params, x as u32, y as u32, theta) {
-                    return true;
+                    return Some((x as u32, y as u32));
                 }
             }
         }
     }
-    false
+    None
 }
 
 /// Runs the processor (SPEC §3). With `with_angles` it also records every positive angle of
@@ -470,8 +566,9 @@ pub fn compute(depth: &DepthImage, params: &Params, with_angles: bool) -> Result
             thresh[u as usize] = threshold(u as f64 * scale, eps, scale);
         }
     }
-    // Free-space units: no reading is +∞ (counts as free, SPEC §3).
-    let free_units: Vec<u32> = depth.units.iter().map(|&u| if u == 0 { u32::MAX } else { u as u32 }).collect();
+    // Free-space units: no reading is +∞ (counts as free, SPEC §3) or 0 (blocks), by policy.
+    let hole = params.holes.hole_unit();
+    let free_units: Vec<u32> = depth.units.iter().map(|&u| if u == 0 { hole } else { u as u32 }).collect();
     // Pruning: a positive pose has a plate whose every pixel is free. A plate at least
     // 2√2 px in both directions (3 here, for rounding) contains a whole 2×2 block of pixels,
     // so some 2×2 block within reach must be free: its minimum ≥ the threshold. Blocks, not

@@ -43,7 +43,12 @@ pub fn run(a: GtArgs) -> Result<(), CliError> {
     let bytes = read(&a.depth)?;
     let depth =
         imaging::decode_depth(&bytes, a.camera.depth_scale, Limits::square(a.max_size)).context(a.depth.display())?;
-    let params = ground_truth::Params { gripper: (&a.gripper).into(), fx: a.camera.fx, angle_step: a.angle_step };
+    let params = ground_truth::Params {
+        gripper: (&a.gripper).into(),
+        fx: a.camera.fx,
+        angle_step: a.angle_step,
+        ..Default::default()
+    };
     let start = Instant::now();
     let gt = ground_truth::compute(&depth, &params, a.angles.is_some()).plain()?;
     let elapsed = start.elapsed();

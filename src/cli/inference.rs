@@ -4,11 +4,12 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use clap::Args;
+use clap::{Args, ValueEnum};
+use grasplab::ground_truth::Holes;
 use grasplab::imaging;
-use grasplab::multigrasp::{self, Params};
+use grasplab::multigrasp::{self, DEFAULT_NMS_DEG, DEFAULT_TOP_K, Method, Options, Params};
 use grasplab::patch::INPUT_SIZE;
-use grasplab::web::{self, Timings};
+use grasplab::web::wire::{self, Scores, Timings};
 
 use super::args::{ShotArgs, load_model};
 use super::{CliError, Context, read, write};
@@ -30,8 +31,26 @@ pub fn classify(a: ClassifyArgs) -> Result<(), CliError> {
     let (w, h) = (l.shot().depth.width, l.shot().depth.height);
     let poses = grasplab::poses::parse_request_poses(&text, w, h, usize::MAX).context(a.poses.display())?;
     let scores = grasplab::scoring::classify(&l.model, &l.shot(), &poses).plain()?;
-    println!("{}", web::scores_json(&l.model.name, &poses, &scores));
+    println!("{}", serde_json::to_string(&Scores::new(&l.model.name, &poses, &scores)).context("cannot encode")?);
     Ok(())
+}
+
+/// `--method`.
+#[derive(Clone, Copy, ValueEnum)]
+enum MethodArg {
+    /// Exact-geometry candidates on the sensor depth, ranked by the network.
+    Exact,
+    /// SPEC §8 as the thesis does it.
+    Thesis,
+}
+
+/// `--holes`.
+#[derive(Clone, Copy, ValueEnum)]
+enum HolesArg {
+    /// A plate pixel without a reading is free space (SPEC §3).
+    Free,
+    /// A plate pixel without a reading blocks the plate.
+    Unknown,
 }
 
 /// Flags of `grasplab multigrasp`.
@@ -39,9 +58,30 @@ pub fn classify(a: ClassifyArgs) -> Result<(), CliError> {
 pub struct MultigraspArgs {
     #[command(flatten)]
     shot: ShotArgs,
-    /// Success probability a pose needs to count.
-    #[arg(long, default_value_t = Params::default().threshold)]
-    threshold: f32,
+    /// How grasps are found.
+    #[arg(long, value_enum, default_value_t = MethodArg::Exact)]
+    method: MethodArg,
+    /// At most this many grasps (default 20 for exact; thesis: all).
+    #[arg(long, help = format!("At most this many grasps [exact: {DEFAULT_TOP_K}; thesis: all]"))]
+    top_k: Option<usize>,
+    /// Non-maximum suppression radius in pixels (default: the plate distance at the grasp's depth).
+    #[arg(long)]
+    nms_px: Option<f64>,
+    /// Grasps further apart in angle than this are not suppressed.
+    #[arg(long, help = format!("Grasps further apart in angle than this (degrees) are not suppressed [{DEFAULT_NMS_DEG}]"))]
+    nms_deg: Option<f64>,
+    /// What a plate pixel without a depth reading counts as.
+    #[arg(long, value_enum)]
+    holes: Option<HolesArg>,
+    /// Principal point x in pixels (default: the image centre).
+    #[arg(long)]
+    cx: Option<f64>,
+    /// Principal point y in pixels (default: the image centre).
+    #[arg(long)]
+    cy: Option<f64>,
+    /// Success probability a pose needs to count (thesis; exact: the least score returned).
+    #[arg(long)]
+    threshold: Option<f32>,
     /// Distance between patch centres in pixels.
     #[arg(long, default_value_t = Params::default().stride)]
     stride: u32,
@@ -63,26 +103,57 @@ pub struct MultigraspArgs {
     save_patches: Option<PathBuf>,
 }
 
-impl TryFrom<&MultigraspArgs> for Params {
-    type Error = CliError;
-
-    fn try_from(a: &MultigraspArgs) -> Result<Self, CliError> {
-        let p = Params { threshold: a.threshold, stride: a.stride, padding: a.padding, reevaluate: !a.no_reevaluate };
-        p.validate().map_err(|e| CliError::msg(format!("--{}: {e}", e.field)))
+impl MultigraspArgs {
+    /// The detection options, checked against an image of `width`×`height`.
+    fn options(&self, width: u32, height: u32) -> Result<Options, CliError> {
+        let d = Params::default();
+        let params = Params {
+            threshold: self.threshold.unwrap_or(d.threshold),
+            stride: self.stride,
+            padding: self.padding,
+            reevaluate: !self.no_reevaluate,
+        };
+        let params = params.validate().map_err(|e| CliError::msg(format!("--{}: {e}", e.field)))?;
+        let method = match self.method {
+            MethodArg::Exact => Method::Exact,
+            MethodArg::Thesis => Method::Thesis,
+        };
+        let holes = match self.holes {
+            None => Options::default().holes,
+            Some(HolesArg::Free) => Holes::Free,
+            Some(HolesArg::Unknown) => Holes::Unknown,
+        };
+        let centre = ((width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0);
+        let principal_point =
+            (self.cx.is_some() || self.cy.is_some()).then(|| (self.cx.unwrap_or(centre.0), self.cy.unwrap_or(centre.1)));
+        let opts = Options {
+            method,
+            params,
+            min_score: if method == Method::Exact { self.threshold } else { None },
+            top_k: self.top_k,
+            nms_px: self.nms_px,
+            nms_deg: self.nms_deg,
+            holes,
+            principal_point,
+            ..Options::default()
+        };
+        opts.validate(width, height).map_err(|e| CliError::msg(format!("--{}: {e}", e.field.replace('_', "-"))))
     }
 }
 
 /// Runs `grasplab multigrasp`.
 pub fn multigrasp(a: MultigraspArgs) -> Result<(), CliError> {
-    let params = Params::try_from(&a)?;
+    a.options(u32::MAX, u32::MAX)?;
     let started = Instant::now();
     let l = a.shot.load()?;
     let decoded = Instant::now();
     let shot = l.shot();
-    let out = multigrasp::run(&l.model, &shot, &params).plain()?;
+    let opts = a.options(shot.depth.width, shot.depth.height)?;
+    let out = multigrasp::run(&l.model, &shot, &opts).plain()?;
     let timings = Timings::between(started, decoded, Instant::now());
     if a.json {
-        println!("{}", web::multigrasp_json(&l.model.name, &out, timings));
+        let answer = wire::Multigrasp::new(&l.model.name, &out, timings);
+        println!("{}", serde_json::to_string(&answer).context("cannot encode")?);
     } else {
         println!(
             "{} grasps from {} patches ({} poses) in {:.0} ms",
@@ -91,10 +162,14 @@ pub fn multigrasp(a: MultigraspArgs) -> Result<(), CliError> {
             out.poses_evaluated,
             timings.inference
         );
-        println!("{:>8} {:>8} {:>7} {:>6} {:>8} {:>8}", "x", "y", "θ (°)", "score", "depth m", "width px");
+        println!("{:>8} {:>8} {:>7} {:>6} {:>8} {:>8} {:>8}", "x", "y", "θ (°)", "score", "depth m", "width px", "geometry");
         for g in &out.grasps {
+            let geometry = match g.geometry.status {
+                multigrasp::GeometryStatus::Clear => "clear",
+                multigrasp::GeometryStatus::Blocked => "blocked",
+            };
             println!(
-                "{:>8.1} {:>8.1} {:>7.1} {:>6.3} {:>8.3} {:>8.1}",
+                "{:>8.1} {:>8.1} {:>7.1} {:>6.3} {:>8.3} {:>8.1} {geometry:>8}",
                 g.x,
                 g.y,
                 g.theta.to_degrees(),
@@ -105,7 +180,7 @@ pub fn multigrasp(a: MultigraspArgs) -> Result<(), CliError> {
         }
     }
     if let Some(path) = &a.save_patches {
-        let (patches, count) = multigrasp::patches(&l.model, &shot, &params).plain()?;
+        let (patches, count) = multigrasp::patches(&l.model, &shot, &opts.params).plain()?;
         let bytes: Vec<u8> = patches.iter().flat_map(|v| v.to_le_bytes()).collect();
         let shape = [count, l.model.channels.len(), INPUT_SIZE, INPUT_SIZE];
         write(path, &imaging::npy_bytes("<f4", &shape, &bytes))?;

@@ -6,10 +6,16 @@ use std::time::Instant;
 
 use clap::Args;
 use grasplab::dataset::{self, Options};
-use grasplab::evaluate::{self, MULTIGRASP_THRESHOLDS};
+use grasplab::evaluate::{self, Detector};
+use grasplab::geometry::GraspPose;
+use grasplab::gripper::Gripper;
+use grasplab::ground_truth::Holes;
+use grasplab::imaging::{self, Limits};
+use grasplab::multigrasp::{self, Method, Ranking};
+use grasplab::patch::Shot;
 
-use super::args::{DataArgs, ModelsArgs};
-use super::{CliError, Context, write};
+use super::args::{CameraArgs, DataArgs, ModelsArgs};
+use super::{CliError, Context, read, write};
 
 /// The split of scenes into training and validation (as `dataset` and `eval` share it).
 #[derive(Args)]
@@ -118,14 +124,77 @@ pub struct EvalArgs {
     /// Also write the report as JSON.
     #[arg(long)]
     json: Option<PathBuf>,
-    /// Also measure multigrasp against the exact geometry of scenes with a noise-free depth
-    /// (synthetic): the fraction of returned grasps graspable within 2 px and 10°, at 0.5 and 0.7.
+    /// Also measure grasp detection against the exact geometry of scenes with a noise-free
+    /// depth (synthetic): P@1, P@5, P@10, precision and coverage per method (SPEC §9).
     #[arg(long)]
     multigrasp: bool,
+    /// Instead of the store, measure detection on this real depth frame: the share of the 10
+    /// best grasps that lie on an object (needs --background-depth).
+    #[arg(long, requires = "background_depth")]
+    frame: Option<PathBuf>,
+    /// The empty bin of --frame, the same camera and units.
+    #[arg(long, requires = "frame")]
+    background_depth: Option<PathBuf>,
+    /// The camera of --frame.
+    #[command(flatten)]
+    camera: CameraArgs,
+}
+
+/// The detectors `eval` compares: the baseline, the thesis's method, and the exact method's
+/// rankings and hole policies.
+fn detectors() -> Vec<(String, Detector)> {
+    let exact = |ranking: Ranking, holes: Holes| multigrasp::Options { ranking, holes, ..Default::default() };
+    let thesis = multigrasp::Options { method: Method::Thesis, ..Default::default() };
+    vec![
+        ("ground truth on sensor depth (baseline)".into(), Detector::GroundTruthOnSensor),
+        ("thesis (SPEC §8, threshold 0.5)".into(), Detector::Multigrasp(thesis)),
+        ("exact, rank network × robustness, holes free".into(), Detector::Multigrasp(exact(Ranking::Product, Holes::Free))),
+        ("exact, rank network, holes free".into(), Detector::Multigrasp(exact(Ranking::Network, Holes::Free))),
+        ("exact, rank robustness, holes free".into(), Detector::Multigrasp(exact(Ranking::Geometry, Holes::Free))),
+        (
+            "exact, rank network × robustness, holes unknown".into(),
+            Detector::Multigrasp(exact(Ranking::Product, Holes::Unknown)),
+        ),
+    ]
+}
+
+/// The 10 best grasps of each detector on a real frame: how many lie on an object.
+fn eval_frame(a: &EvalArgs, frame: &std::path::Path, background: &std::path::Path) -> Result<(), CliError> {
+    let model = a.models.load(&a.model)?;
+    let decode = |p: &std::path::Path| -> Result<imaging::DepthImage, CliError> {
+        imaging::decode_depth(&read(p)?, a.camera.depth_scale, Limits::default()).context(p.display())
+    };
+    let (depth, empty) = (decode(frame)?, decode(background)?);
+    imaging::check_same_size("background", empty.width, empty.height, &depth).plain()?;
+    if model.needs_ir() {
+        return Err(CliError::msg(format!("model {} reads IR; a depth frame needs a depth-only model", model.name)));
+    }
+    let shot = Shot { depth: &depth, ir: None, fx: a.camera.fx, gripper: Gripper::default() };
+    println!("{}: the 10 best grasps on an object (≥ 15 mm nearer than the empty bin):", frame.display());
+    for (name, detector) in detectors() {
+        let started = Instant::now();
+        let grasps: Vec<GraspPose> = match detector {
+            Detector::Multigrasp(opts) => multigrasp::run(&model, &shot, &opts)
+                .plain()?
+                .grasps
+                .iter()
+                .map(|g| GraspPose { x: g.x, y: g.y, theta: g.theta })
+                .collect(),
+            Detector::GroundTruthOnSensor => {
+                evaluate::ground_truth_on_sensor(&shot, multigrasp::DEFAULT_TOP_K, 1).plain()?
+            }
+        };
+        let (on, of) = evaluate::on_objects(&shot, &empty, &grasps, 10);
+        println!("  {name}: {on} of {of} ({:.0} ms)", started.elapsed().as_secs_f64() * 1e3);
+    }
+    Ok(())
 }
 
 /// Runs `grasplab eval`.
 pub fn eval(a: EvalArgs) -> Result<(), CliError> {
+    if let (Some(frame), Some(background)) = (&a.frame, &a.background_depth) {
+        return eval_frame(&a, frame, background);
+    }
     a.split.check()?;
     let store = a.data.open()?;
     let model = a.models.load(&a.model)?;
@@ -140,17 +209,8 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
     println!("{}", evaluate::format_tables(&a.model, &report));
     println!("({:.1} s)", started.elapsed().as_secs_f64());
     if a.multigrasp {
-        let q = evaluate::multigrasp_quality(&store, &model, &scenes, &MULTIGRASP_THRESHOLDS).plain()?;
-        println!("Multigrasp on {} scenes, against the noise-free depth (SPEC §3, within 2 px and 10°):", scenes.len());
-        for g in &q {
-            println!(
-                "  threshold {:.1}: {} grasps returned, {} graspable ({:.1} %)",
-                g.threshold,
-                g.returned,
-                g.graspable,
-                100.0 * g.fraction()
-            );
-        }
+        let rows = evaluate::detection_quality(&store, &model, &scenes, &detectors()).plain()?;
+        println!("{}", evaluate::format_detection(&rows));
     }
     if let Some(p) = &a.json {
         write(p, serde_json::to_string_pretty(&report).context("cannot encode the report")?.as_bytes())?;

@@ -15,29 +15,49 @@ use serde::Deserialize;
 use serde_json::{Value, json};
 
 use super::scenes::{number, text};
+use super::wire::{self, SceneClassify, SceneMultigrasp, Scores, Timings};
 use super::{AppError, AppState};
 use crate::camera::{DEFAULT_DEPTH_SCALE, DEFAULT_FX};
 use crate::classifier::{self, DEFAULT_MODEL, Model};
-use crate::geometry::GraspPose;
 use crate::gripper::Gripper;
+use crate::ground_truth::Holes;
 use crate::imaging::{self, DepthImage, IrImage, Limits};
-use crate::multigrasp::{self, Params};
+use crate::multigrasp::{self, Method, Options, Params};
 use crate::patch::Shot;
 
-/// The fields of an inference request, as sent.
+/// The fields of an inference request, as sent: the images, the poses (classify) and the
+/// detection options (multigrasp; the same members as the scene form's JSON body).
 #[derive(Default)]
 struct Fields {
     depth: Option<Bytes>,
     ir: Option<Bytes>,
     poses: Option<String>,
-    model: Option<String>,
     depth_scale: Option<f64>,
     fx: Option<f64>,
-    threshold: Option<f64>,
-    stride: Option<f64>,
-    padding: Option<f64>,
-    reevaluate: Option<bool>,
+    detect: SceneMultigrasp,
 }
+
+/// The multipart fields `/classify` takes.
+const CLASSIFY_FIELDS: &[&str] = &["depth", "ir", "poses", "model", "depth_scale", "fx"];
+/// The multipart fields `/multigrasp` takes.
+const MULTIGRASP_FIELDS: &[&str] = &[
+    "depth",
+    "ir",
+    "model",
+    "threshold",
+    "stride",
+    "padding",
+    "reevaluate",
+    "depth_scale",
+    "fx",
+    "method",
+    "top_k",
+    "nms_px",
+    "nms_deg",
+    "holes",
+    "cx",
+    "cy",
+];
 
 async fn read_fields(mut multipart: Multipart, allowed: &[&str]) -> Result<Fields, AppError> {
     let mut f = Fields::default();
@@ -50,18 +70,26 @@ async fn read_fields(mut multipart: Multipart, allowed: &[&str]) -> Result<Field
             ));
         }
         let bytes = field.bytes().await?;
+        let d = &mut f.detect;
         match name.as_str() {
             "depth" => f.depth = Some(bytes),
             "ir" => f.ir = Some(bytes),
             "poses" => f.poses = Some(text("poses", &bytes)?),
-            "model" => f.model = Some(text("model", &bytes)?.trim().to_string()),
+            "model" => d.model = Some(text("model", &bytes)?.trim().to_string()),
             "depth_scale" => f.depth_scale = Some(number("depth_scale", &bytes)?),
             "fx" => f.fx = Some(number("fx", &bytes)?),
-            "threshold" => f.threshold = Some(number("threshold", &bytes)?),
-            "stride" => f.stride = Some(number("stride", &bytes)?),
-            "padding" => f.padding = Some(number("padding", &bytes)?),
+            "threshold" => d.threshold = Some(number("threshold", &bytes)?),
+            "stride" => d.stride = Some(number("stride", &bytes)?),
+            "padding" => d.padding = Some(number("padding", &bytes)?),
+            "top_k" => d.top_k = Some(number("top_k", &bytes)?),
+            "nms_px" => d.nms_px = Some(number("nms_px", &bytes)?),
+            "nms_deg" => d.nms_deg = Some(number("nms_deg", &bytes)?),
+            "cx" => d.cx = Some(number("cx", &bytes)?),
+            "cy" => d.cy = Some(number("cy", &bytes)?),
+            "method" => d.method = Some(text("method", &bytes)?.trim().to_string()),
+            "holes" => d.holes = Some(text("holes", &bytes)?.trim().to_string()),
             "reevaluate" => {
-                f.reevaluate = Some(match text("reevaluate", &bytes)?.trim() {
+                d.reevaluate = Some(match text("reevaluate", &bytes)?.trim() {
                     "true" | "1" => true,
                     "false" | "0" => false,
                     other => {
@@ -73,6 +101,50 @@ async fn read_fields(mut multipart: Multipart, allowed: &[&str]) -> Result<Field
         }
     }
     Ok(f)
+}
+
+/// The detection options of a request, checked. The principal point is checked against the
+/// image's `width`×`height` (before decoding, pass `u32::MAX` for both to check the rest).
+fn options(d: &SceneMultigrasp, width: u32, height: u32) -> Result<Options, AppError> {
+    let method = match d.method.as_deref() {
+        None => Method::default(),
+        Some(name) => Method::from_name(name)
+            .ok_or_else(|| AppError::invalid("method", format!("method must be exact or thesis, got {name:?}")))?,
+    };
+    let holes = match d.holes.as_deref() {
+        None => Options::default().holes,
+        Some(name) => Holes::from_name(name)
+            .ok_or_else(|| AppError::invalid("holes", format!("holes must be free or unknown, got {name:?}")))?,
+    };
+    let top_k = match d.top_k {
+        Some(k) if k.fract() != 0.0 || !(1.0..=multigrasp::MAX_TOP_K as f64).contains(&k) => {
+            let detail = format!("top_k must be a whole number from 1 to {}, got {k}", multigrasp::MAX_TOP_K);
+            return Err(AppError::invalid("top_k", detail));
+        }
+        k => k.map(|k| k as usize),
+    };
+    let principal_point = match (d.cx, d.cy) {
+        (None, None) => None,
+        (cx, cy) => {
+            let centre = ((width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0);
+            Some((cx.unwrap_or(centre.0), cy.unwrap_or(centre.1)))
+        }
+    };
+    let params = Params::from_numbers(d.threshold, d.stride, d.padding, d.reevaluate)?;
+    let opts = Options {
+        method,
+        params,
+        // The thesis method's threshold is in its params; the exact method bounds its scores
+        // only when asked to.
+        min_score: if method == Method::Exact { d.threshold.map(|t| t as f32) } else { None },
+        top_k,
+        nms_px: d.nms_px,
+        nms_deg: d.nms_deg,
+        holes,
+        principal_point,
+        ..Options::default()
+    };
+    Ok(opts.validate(width, height)?)
 }
 
 /// Looks a model up, or says which exist.
@@ -111,11 +183,11 @@ impl Images {
     }
 
     /// Parses the request poses against the image and answers their scores.
-    fn classify(&self, m: &Model, poses: &str, max_poses: usize) -> Result<Json<Value>, AppError> {
+    fn classify(&self, m: &Model, poses: &str, max_poses: usize) -> Result<Json<Scores>, AppError> {
         let poses = crate::poses::parse_request_poses(poses, self.depth.width, self.depth.height, max_poses)
             .map_err(|e| AppError::invalid(&e.field, e.to_string()))?;
         let scores = crate::scoring::classify(m, &self.shot(), &poses)?;
-        Ok(Json(scores_json(&m.name, &poses, &scores)))
+        Ok(Json(Scores::new(&m.name, &poses, &scores)))
     }
 }
 
@@ -133,17 +205,10 @@ fn decode(f: &Fields, limits: Limits, needs_ir: bool) -> Result<Images, AppError
     Ok(Images { depth, ir, fx })
 }
 
-/// The `/classify` answer: `{model, scores: [{x, y, theta, score}]}` (also what `grasplab classify` prints).
-pub fn scores_json(model: &str, poses: &[GraspPose], scores: &[f32]) -> Value {
-    let scores: Vec<Value> =
-        poses.iter().zip(scores).map(|(p, s)| json!({"x": p.x, "y": p.y, "theta": p.theta, "score": s})).collect();
-    json!({"model": model, "scores": scores})
-}
-
 /// `POST /classify` (multipart: `depth`, `ir`, `poses`; optional `model`, `depth_scale`, `fx`).
-pub async fn classify(State(state): State<AppState>, multipart: Multipart) -> Result<Json<Value>, AppError> {
-    let f = read_fields(multipart, &["depth", "ir", "poses", "model", "depth_scale", "fx"]).await?;
-    let m = model(&state, f.model.as_deref())?;
+pub async fn classify(State(state): State<AppState>, multipart: Multipart) -> Result<Json<Scores>, AppError> {
+    let f = read_fields(multipart, CLASSIFY_FIELDS).await?;
+    let m = model(&state, f.detect.model.as_deref())?;
     let poses_text = f.poses.clone().ok_or_else(|| {
         AppError::invalid("poses", "the field poses (JSON [{\"x\", \"y\", \"theta\"}] in pixels, radians) is required")
     })?;
@@ -169,55 +234,29 @@ fn wants_png(q: &MultigraspQuery, headers: &HeaderMap) -> Result<bool, AppError>
     Ok(accept.contains("image/png") && !accept.contains("application/json"))
 }
 
-/// Runs multigrasp and answers JSON or the drawn PNG.
-fn multigrasp_reply(m: &Model, img: &Images, p: &Params, png: bool, started: Instant, decoded: Instant) -> Response {
+/// Runs detection and answers JSON or the drawn PNG.
+fn multigrasp_reply(
+    m: &Model,
+    img: &Images,
+    d: &SceneMultigrasp,
+    png: bool,
+    started: Instant,
+    decoded: Instant,
+) -> Result<Response, AppError> {
+    let opts = options(d, img.depth.width, img.depth.height)?;
     let shot = img.shot();
-    let out = match multigrasp::run(m, &shot, p) {
-        Ok(o) => o,
-        Err(e) => return AppError::from(e).into_response(),
-    };
+    let out = multigrasp::run(m, &shot, &opts)?;
     let done = Instant::now();
     if png {
-        return match imaging::png_rgb8(multigrasp::draw(&shot, &out.grasps)) {
-            Ok(bytes) => ([(header::CONTENT_TYPE, "image/png")], bytes).into_response(),
-            Err(e) => AppError::internal(e).into_response(),
-        };
+        let bytes = imaging::png_rgb8(multigrasp::draw(&shot, &out.grasps)).map_err(AppError::internal)?;
+        return Ok(([(header::CONTENT_TYPE, "image/png")], bytes).into_response());
     }
-    Json(multigrasp_json(&m.name, &out, Timings::between(started, decoded, done))).into_response()
+    Ok(Json(wire::Multigrasp::new(&m.name, &out, Timings::between(started, decoded, done))).into_response())
 }
 
-/// Where a multigrasp request spent its time, in milliseconds.
-#[derive(Debug, Clone, Copy, serde::Serialize)]
-pub struct Timings {
-    /// Decoding the images.
-    pub decode: f64,
-    /// Running multigrasp.
-    pub inference: f64,
-    /// Both.
-    pub total: f64,
-}
-
-impl Timings {
-    /// The timings of a request started at `started`, decoded at `decoded`, done at `done`.
-    pub fn between(started: Instant, decoded: Instant, done: Instant) -> Self {
-        let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
-        Self { decode: ms(started, decoded), inference: ms(decoded, done), total: ms(started, done) }
-    }
-}
-
-/// The `/multigrasp` answer (also what `grasplab multigrasp --json` prints).
-pub fn multigrasp_json(model: &str, out: &multigrasp::Outcome, timings: Timings) -> Value {
-    json!({
-        "model": model,
-        "grasps": out.grasps,
-        "patches": out.patches,
-        "poses_evaluated": out.poses_evaluated,
-        "timings_ms": timings,
-    })
-}
-
-/// `POST /multigrasp` (multipart: `depth`, `ir`; optional `model`, `threshold`, `stride`,
-/// `padding`, `reevaluate`, `depth_scale`, `fx`; `?format=png` or `Accept: image/png` for the image).
+/// `POST /multigrasp` (multipart: `depth`, `ir`; optional `model`, `method`, `top_k`, `nms_px`,
+/// `nms_deg`, `holes`, `cx`, `cy`, `threshold`, `stride`, `padding`, `reevaluate`,
+/// `depth_scale`, `fx`; `?format=png` or `Accept: image/png` for the image).
 pub async fn multigrasp(
     State(state): State<AppState>,
     Query(q): Query<MultigraspQuery>,
@@ -225,30 +264,18 @@ pub async fn multigrasp(
     multipart: Multipart,
 ) -> Result<Response, AppError> {
     let png = wants_png(&q, &headers)?;
-    let f = read_fields(
-        multipart,
-        &["depth", "ir", "model", "threshold", "stride", "padding", "reevaluate", "depth_scale", "fx"],
-    )
-    .await?;
-    let m = model(&state, f.model.as_deref())?;
-    let p = Params::from_numbers(f.threshold, f.stride, f.padding, f.reevaluate)?;
+    let f = read_fields(multipart, MULTIGRASP_FIELDS).await?;
+    let m = model(&state, f.detect.model.as_deref())?;
+    // Everything but the principal point is checked before the job is queued.
+    options(&f.detect, u32::MAX, u32::MAX)?;
     let limits = state.config().limits;
     state
         .inference(move || {
             let started = Instant::now();
             let img = decode(&f, limits, m.needs_ir())?;
-            Ok(multigrasp_reply(&m, &img, &p, png, started, Instant::now()))
+            multigrasp_reply(&m, &img, &f.detect, png, started, Instant::now())
         })
         .await?
-}
-
-/// Body of `POST /api/scenes/{id}/classify`.
-#[derive(Deserialize)]
-pub struct SceneClassify {
-    /// `[{"x", "y", "theta"}]` in image pixels and radians.
-    poses: Value,
-    /// Model name (default `grasp-ir-depth`).
-    model: Option<String>,
 }
 
 fn scene_images(store: &crate::store::Store, id: i64) -> Result<Images, AppError> {
@@ -262,7 +289,7 @@ pub async fn scene_classify(
     State(state): State<AppState>,
     Path(id): Path<i64>,
     body: Result<Json<SceneClassify>, axum::extract::rejection::JsonRejection>,
-) -> Result<Json<Value>, AppError> {
+) -> Result<Json<Scores>, AppError> {
     let Json(req) = body?;
     let m = model(&state, req.model.as_deref())?;
     let max_poses = state.config().max_poses;
@@ -276,17 +303,8 @@ pub async fn scene_classify(
         .await?
 }
 
-/// Body of `POST /api/scenes/{id}/multigrasp` (every member optional).
-#[derive(Deserialize, Default)]
-pub struct SceneMultigrasp {
-    model: Option<String>,
-    threshold: Option<f64>,
-    stride: Option<f64>,
-    padding: Option<f64>,
-    reevaluate: Option<bool>,
-}
-
-/// `POST /api/scenes/{id}/multigrasp`: multigrasp on a stored scene (the annotator's "predict").
+/// `POST /api/scenes/{id}/multigrasp`: detection on a stored scene (the annotator's "predict"),
+/// with the same options as `/multigrasp` as JSON members.
 pub async fn scene_multigrasp(
     State(state): State<AppState>,
     Path(id): Path<i64>,
@@ -294,14 +312,14 @@ pub async fn scene_multigrasp(
 ) -> Result<Response, AppError> {
     let req = body.map(|Json(b)| b).unwrap_or_default();
     let m = model(&state, req.model.as_deref())?;
-    let p = Params::from_numbers(req.threshold, req.stride, req.padding, req.reevaluate)?;
+    options(&req, u32::MAX, u32::MAX)?;
     let store = state.store().clone();
     state
         .inference(move || {
             let started = Instant::now();
             let img = scene_images(&store, id)?;
             img.require_ir(&m, id)?;
-            Ok(multigrasp_reply(&m, &img, &p, false, started, Instant::now()))
+            multigrasp_reply(&m, &img, &req, false, started, Instant::now())
         })
         .await?
 }
@@ -344,5 +362,20 @@ impl From<crate::scoring::ScoringError> for AppError {
 impl From<multigrasp::ParamError> for AppError {
     fn from(e: multigrasp::ParamError) -> Self {
         Self::invalid(e.field, e.detail)
+    }
+}
+
+impl From<multigrasp::OptionError> for AppError {
+    fn from(e: multigrasp::OptionError) -> Self {
+        Self::invalid(e.field, e.detail)
+    }
+}
+
+impl From<multigrasp::DetectError> for AppError {
+    fn from(e: multigrasp::DetectError) -> Self {
+        match e {
+            multigrasp::DetectError::Scoring(s) => s.into(),
+            multigrasp::DetectError::GroundTruth(g) => Self::internal(g),
+        }
     }
 }

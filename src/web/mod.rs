@@ -29,7 +29,6 @@ use serde_json::json;
 use tokio::net::TcpListener;
 
 pub use error::AppError;
-pub use inference::{Timings, multigrasp_json, scores_json};
 pub use queue::{QueueError, WorkQueue};
 
 use crate::classifier::Registry;

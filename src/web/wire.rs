@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 use super::auth::Scope;
 use crate::geometry::GraspPose;
 use crate::labels::{LabelClass, LabelJson};
+use crate::multigrasp::{Geometry, Method};
 use crate::store::{SceneInfo, SceneStatus, StoredLabel};
 
 // ---- Scenes -------------------------------------------------------------------------------
@@ -210,6 +211,27 @@ pub struct SceneMultigrasp {
     /// Whether to re-evaluate the averaged grasp of each patch.
     #[serde(default)]
     pub reevaluate: Option<bool>,
+    /// `exact` (default) or `thesis`.
+    #[serde(default)]
+    pub method: Option<String>,
+    /// At most this many grasps (1 to 1000).
+    #[serde(default)]
+    pub top_k: Option<f64>,
+    /// Non-maximum suppression radius in pixels.
+    #[serde(default)]
+    pub nms_px: Option<f64>,
+    /// Angles further apart than this many degrees are not suppressed.
+    #[serde(default)]
+    pub nms_deg: Option<f64>,
+    /// What a missing depth reading under a plate counts as: `free` or `unknown`.
+    #[serde(default)]
+    pub holes: Option<String>,
+    /// Principal point x in pixels (default the image centre).
+    #[serde(default)]
+    pub cx: Option<f64>,
+    /// Principal point y in pixels (default the image centre).
+    #[serde(default)]
+    pub cy: Option<f64>,
 }
 
 /// The JSON answer of `/multigrasp` and `/api/scenes/{id}/multigrasp` (also what
@@ -218,6 +240,8 @@ pub struct SceneMultigrasp {
 pub struct Multigrasp {
     /// Grasps, best first.
     pub grasps: Vec<Grasp>,
+    /// The method that found them.
+    pub method: Method,
     /// The model that scored.
     pub model: String,
     /// Patches evaluated.
@@ -233,6 +257,7 @@ impl Multigrasp {
     pub fn new(model: &str, outcome: &crate::multigrasp::Outcome, timings_ms: Timings) -> Self {
         Self {
             grasps: outcome.grasps.iter().map(Grasp::from).collect(),
+            method: outcome.method,
             model: model.to_string(),
             patches: outcome.patches,
             poses_evaluated: outcome.poses_evaluated,
@@ -241,12 +266,19 @@ impl Multigrasp {
     }
 }
 
-/// One grasp of a multigrasp answer, in image coordinates.
+/// One grasp of a multigrasp answer, in image coordinates, with what explains it
+/// (`multigrasp::Grasp`; members in alphabetical order, as the answer always had them).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Grasp {
+    /// The closing axis as a unit vector in the camera frame.
+    pub closing_axis: [f64; 3],
     /// Depth at the grasp centre in metres (what a robot descends to; 0 where unknown).
     pub depth_m: f64,
-    /// Success probability of the reported pose (the model's `f32`, widened).
+    /// What the exact check says on the sensor depth.
+    pub geometry: Geometry,
+    /// The centre in the camera frame, metres.
+    pub position_m: [f64; 3],
+    /// The network's success probability of the pose (the model's `f32`, widened).
     pub score: f64,
     /// Closing-axis angle in radians, in [0, π).
     pub theta: f64,
@@ -263,7 +295,10 @@ pub struct Grasp {
 impl From<&crate::multigrasp::Grasp> for Grasp {
     fn from(g: &crate::multigrasp::Grasp) -> Self {
         Self {
+            closing_axis: g.closing_axis,
             depth_m: g.depth_m,
+            geometry: g.geometry,
+            position_m: g.position_m,
             score: f64::from(g.score),
             theta: g.theta,
             width_m: g.width_m,
@@ -286,6 +321,14 @@ pub struct Timings {
     /// Both.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub total: Option<f64>,
+}
+
+impl Timings {
+    /// The times of a request started at `started`, decoded at `decoded`, done at `done`.
+    pub fn between(started: std::time::Instant, decoded: std::time::Instant, done: std::time::Instant) -> Self {
+        let ms = |a: std::time::Instant, b: std::time::Instant| (b - a).as_secs_f64() * 1e3;
+        Self { decode: Some(ms(started, decoded)), inference: ms(decoded, done), total: Some(ms(started, done)) }
+    }
 }
 
 #[cfg(test)]
@@ -312,7 +355,9 @@ mod tests {
     }
 
     #[test]
-    fn multigrasp_is_the_bytes_of_the_old_json() {
+    fn multigrasp_keeps_every_old_member_and_explains_each_grasp() {
+        use crate::multigrasp::{GeometryStatus, Method};
+        let geometry = Geometry { status: GeometryStatus::Clear, holes: Some(0.25) };
         let g = crate::multigrasp::Grasp {
             x: 12.0,
             y: 13.5,
@@ -321,25 +366,37 @@ mod tests {
             depth_m: 0.67,
             width_px: 70.9,
             width_m: 0.1,
+            geometry,
+            position_m: [0.1, -0.2, 0.67],
+            closing_axis: [0.25f64.cos(), 0.25f64.sin(), 0.0],
         };
-        let out = crate::multigrasp::Outcome { grasps: vec![g, g], patches: 165, poses_evaluated: 30_000 };
-        let old = json!({
-            "model": "grasp-ir-depth",
-            "grasps": out.grasps,
-            "patches": out.patches,
-            "poses_evaluated": out.poses_evaluated,
-            "timings_ms": {"decode": 1.5, "inference": 200.25, "total": 201.75},
-        });
+        let out = crate::multigrasp::Outcome {
+            method: Method::Exact,
+            grasps: vec![g, g],
+            patches: 165,
+            poses_evaluated: 30_000,
+        };
         let t = Timings { decode: Some(1.5), inference: 200.25, total: Some(201.75) };
-        let new = Multigrasp::new("grasp-ir-depth", &out, t);
-        assert_eq!(serde_json::to_string(&new).unwrap(), old.to_string());
-        // The CLI's form: only the inference time.
-        let cli_old = json!({
-            "model": "m", "grasps": out.grasps, "patches": out.patches,
-            "poses_evaluated": out.poses_evaluated, "timings_ms": {"inference": 3.0},
-        });
-        let cli = Multigrasp::new("m", &out, Timings { inference: 3.0, ..Timings::default() });
-        assert_eq!(serde_json::to_string(&cli).unwrap(), cli_old.to_string());
+        let new = serde_json::to_value(Multigrasp::new("grasp-ir-depth", &out, t)).unwrap();
+        // The members a client had before, with the values it had (the score widened from f32).
+        assert_eq!(new["model"], "grasp-ir-depth");
+        assert_eq!(new["patches"], 165);
+        assert_eq!(new["poses_evaluated"], 30_000);
+        assert_eq!(new["timings_ms"], json!({"decode": 1.5, "inference": 200.25, "total": 201.75}));
+        let first = &new["grasps"][0];
+        for (key, want) in [("x", json!(12.0)), ("y", json!(13.5)), ("theta", json!(0.25)), ("depth_m", json!(0.67))] {
+            assert_eq!(first[key], want, "{key}");
+        }
+        assert_eq!(first["score"], json!(0.95f32));
+        assert_eq!((first["width_px"].clone(), first["width_m"].clone()), (json!(70.9), json!(0.1)));
+        // And what it gains.
+        assert_eq!(new["method"], "exact");
+        assert_eq!(first["geometry"], json!({"status": "clear", "holes": 0.25}));
+        assert_eq!(first["position_m"], json!([0.1, -0.2, 0.67]));
+        assert_eq!(first["closing_axis"][2], 0.0);
+        // The CLI's form without decode and total.
+        let cli = serde_json::to_value(Multigrasp::new("m", &out, Timings { inference: 3.0, ..Timings::default() }));
+        assert_eq!(cli.unwrap()["timings_ms"], json!({"inference": 3.0}));
     }
 
     #[test]

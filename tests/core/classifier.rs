@@ -7,7 +7,7 @@ use std::path::Path;
 use grasplab::classifier::{Model, PatchPose, Registry};
 use grasplab::geometry::GraspPose;
 use grasplab::gripper::Gripper;
-use grasplab::multigrasp::{self, Params};
+use grasplab::multigrasp::{self, Method, Options, Params};
 use grasplab::patch::Shot;
 use grasplab::rng::Rng;
 use grasplab::scoring::{classify, patch_for};
@@ -96,7 +96,8 @@ fn multigrasp_reports_grasps_from_the_grid() {
     let scene = render(9, &SynthParams::default());
     let frame = Shot { depth: &scene.depth, ir: Some(&scene.ir), fx: scene.fx, gripper: Gripper::default() };
     let m = model("grasp-ir-depth");
-    let out = multigrasp::run(&m, &frame, &Params::default()).unwrap();
+    let thesis = |params: Params| Options { method: Method::Thesis, params, ..Options::default() };
+    let out = multigrasp::run(&m, &frame, &thesis(Params::default())).unwrap();
     assert_eq!(out.patches, 165);
     assert!(out.poses_evaluated >= 165 * 900);
     assert_eq!((out.poses_evaluated - 165 * 900) % 36, 0, "36 re-evaluated angles per patch with positives");
@@ -113,7 +114,7 @@ fn multigrasp_reports_grasps_from_the_grid() {
         assert!(g.score >= 0.5, "only grasps that reach the threshold are reported, {g:?}");
     }
     // A higher threshold never finds more grasps.
-    let strict = multigrasp::run(&m, &frame, &Params { threshold: 0.9, ..Params::default() }).unwrap();
+    let strict = multigrasp::run(&m, &frame, &thesis(Params { threshold: 0.9, ..Params::default() })).unwrap();
     assert!(strict.grasps.len() <= out.grasps.len());
 }
 

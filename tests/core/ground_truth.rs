@@ -103,6 +103,7 @@ fn different_grippers_and_angle_steps_equal_the_reference() {
         gripper: Gripper { plate_distance: 0.03, plate_width: 0.01, plate_thickness: 0.002, ..Gripper::default() },
         fx: 500.0,
         angle_step: PI / 24.0,
+        ..Params::default()
     };
     assert_equal_to_reference(&d, &p);
 }

@@ -1,4 +1,4 @@
-//! Multigrasp: grasps all over an image from a grid of patches (SPEC §8, thesis 3.9).
+//! The thesis's multigrasp: grasps all over an image from a grid of patches (SPEC §8, thesis 3.9).
 //!
 //! ROI centres every `stride` pixels from `padding`, each patch sized from the depth at its centre
 //! (SPEC §5); on each patch a 5×5 grid of positions × 36 angles is scored with one trunk run; the
@@ -7,12 +7,10 @@
 //! falls below the threshold reports nothing.
 
 use rayon::prelude::*;
-use serde::Serialize;
 
 use crate::classifier::{ClassifierError, EncodedPoses, Model, PatchPose};
 use crate::geometry::{GraspPose, circular_mean, normalize_angle};
-use crate::imaging::{DrawnGrasp, draw_grasps};
-use crate::patch::{Crop, Shot, center_depth};
+use crate::patch::{Crop, Shot};
 use crate::scoring::{ScoringError, patch_for};
 
 /// Positions of the per-patch grid, in patch pixels: every 50 px of the 224 patch (SPEC §8).
@@ -20,7 +18,7 @@ pub const GRID_POSITIONS: [f32; 5] = [12.0, 62.0, 112.0, 162.0, 212.0];
 /// Angles per position and for the re-evaluation: every 5°.
 pub const ANGLES: usize = 36;
 
-/// Multigrasp's parameters.
+/// The thesis method's parameters (SPEC §8).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Params {
     /// Poses at or above this success probability count as positive (default 0.5).
@@ -101,30 +99,11 @@ fn whole(field: &'static str, v: f64, min: f64) -> Result<u32, ParamError> {
     Ok(v as u32)
 }
 
-/// One grasp found by multigrasp, in image coordinates.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Grasp {
-    /// Centre x in pixels.
-    pub x: f64,
-    /// Centre y in pixels.
-    pub y: f64,
-    /// Closing-axis angle in radians, in [0, π).
-    pub theta: f64,
-    /// Success probability of the reported pose.
-    pub score: f32,
-    /// Depth at the grasp centre in metres (what a robot descends to).
-    pub depth_m: f64,
-    /// Plate centre distance in pixels at that depth.
-    pub width_px: f64,
-    /// Plate centre distance in metres.
-    pub width_m: f64,
-}
-
-/// What multigrasp found.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Outcome {
-    /// Grasps, best first.
-    pub grasps: Vec<Grasp>,
+/// What the thesis's method found: poses in image coordinates with their grid-patch scores,
+/// best first.
+pub(super) struct Found {
+    /// Poses and scores.
+    pub poses: Vec<(GraspPose, f32)>,
     /// Patches evaluated.
     pub patches: usize,
     /// Poses scored, re-evaluations included.
@@ -216,46 +195,23 @@ pub fn patches(model: &Model, shot: &Shot, p: &Params) -> Result<(Vec<f32>, usiz
     Ok((out, crops.len()))
 }
 
-/// Runs multigrasp on a frame (SPEC §8). Patches run in parallel on rayon's pool.
-pub fn run(model: &Model, shot: &Shot, p: &Params) -> Result<Outcome, ScoringError> {
+/// Runs SPEC §8 on a shot. Patches run in parallel on rayon's pool.
+pub(super) fn run(model: &Model, shot: &Shot, p: &Params) -> Result<Found, ScoringError> {
     let poses = grid_poses();
     let grid = Grid { encoded: model.encode(&poses)?, poses };
     let crops = crops(shot, p);
     let results: Vec<PatchResult> = crops.par_iter().map(|crop| patch_grasp(model, shot, crop, &grid, p)).collect();
-    let mut grasps = Vec::new();
+    let mut found = Vec::new();
     let mut poses_evaluated = 0;
     for r in results {
-        let (found, n) = r?;
+        let (pose, n) = r?;
         poses_evaluated += n;
         // The average of positives from two objects can land between them: a re-evaluated grasp
         // that no longer reaches the threshold is not reported (SPEC §8 keeps it; robots should not).
-        if let Some((g, score)) = found.filter(|&(_, s)| s >= p.threshold) {
-            let depth_m = center_depth(shot.depth, g.x, g.y).unwrap_or(0.0);
-            let width_m = shot.gripper.plate_distance;
-            let width_px = if depth_m > 0.0 { shot.fx * width_m / depth_m } else { 0.0 };
-            grasps.push(Grasp { x: g.x, y: g.y, theta: g.theta, score, depth_m, width_px, width_m });
-        }
+        found.extend(pose.filter(|&(_, s)| s >= p.threshold));
     }
-    grasps.sort_by(|a, b| b.score.total_cmp(&a.score));
-    Ok(Outcome { grasps, patches: crops.len(), poses_evaluated })
-}
-
-/// The frame's IR (or, without IR, its depth) with the grasps drawn (thesis Fig. 3.19–3.21): each
-/// a closing line as long as the stroke at its depth, with the plates as red bars.
-pub fn draw(shot: &Shot, grasps: &[Grasp]) -> image::RgbImage {
-    let depth = shot.depth;
-    let gray = shot.ir.map(crate::imaging::IrImage::to_gray8).unwrap_or_else(|| depth.to_gray8());
-    let drawn: Vec<DrawnGrasp> = grasps
-        .iter()
-        .map(|g| DrawnGrasp {
-            x: g.x,
-            y: g.y,
-            theta: g.theta,
-            length: shot.fx * shot.gripper.stroke / g.depth_m.max(1e-3),
-            score: g.score,
-        })
-        .collect();
-    draw_grasps(depth.width, depth.height, &gray, &drawn)
+    found.sort_by(|a, b| b.1.total_cmp(&a.1));
+    Ok(Found { poses: found, patches: crops.len(), poses_evaluated })
 }
 
 #[cfg(test)]
