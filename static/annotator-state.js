@@ -1,0 +1,32 @@
+/**
+ * The state the annotator's modules share: the one `GraspCanvas` (labels, selection, viewport) and its four
+ * views, the undo stack, and `page`, what is selected or in flight. Several modules write `page`, so it is one
+ * object rather than exported `let`s (an importer cannot assign those).
+ */
+import { GraspCanvas, History } from './editor.js';
+
+/** The four views, in page order. `channel` is the SCENE.channels entry the image needs (none for gt). */
+export const VIEWS = [
+  { name: 'ir', caption: 'IR', channel: 'ir', file: 'ir.png' },
+  { name: 'depth', caption: 'Depth', channel: 'depth', file: 'depth.png' },
+  { name: 'rgb', caption: 'RGB', channel: 'rgb', file: 'rgb.png' },
+  { name: 'gt', caption: 'Ground truth', channel: null, file: 'gt.png' },
+];
+
+export const canvas = new GraspCanvas();
+export const undoStack = new History();
+/** @type {Record<string, import('./editor.js').CanvasView>} */
+export const views = {};
+
+export const page = {
+  /** The selected scene (SCENE from the API), or null. */
+  scene: null,
+  /** Bumped on every scene load so that late answers for an earlier scene are dropped. */
+  loadToken: 0,
+  /** True once anything (a click, a test hook, the URL) asked for a scene: the start-up default then stays out. */
+  sceneRequested: false,
+  /** The view the pointer was last over: "the current view" for new labels. */
+  lastView: null,
+  /** True while a multigrasp request is in flight (one at a time). */
+  predicting: false,
+};
