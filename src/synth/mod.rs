@@ -1,0 +1,364 @@
+//! Synthetic bin scenes seen from above, with truthful labels: the built-in demo data and
+//! the training data of the CNN (SPEC §1–§5).
+//!
+//! # What a scene is
+//! A tote (orange/red, like a real one) seen straight down by a pinhole camera (`fx` pixels,
+//! principal point at the image centre, SPEC §2): a flat floor 0.68–0.74 m away, walls
+//! sloping up to a rim 0.12–0.16 m above the floor near the image border, a flat rim and,
+//! where the image reaches past it, the table outside. On the floor lie chain-link-like
+//! rectangular frames (the thesis's parts, Fig. 3.2) in its three postures — flat (a
+//! rectangular ring), standing on a long side, standing on an end — plus a few plain
+//! blocks, piled: each part rests on the highest thing under its footprint, so parts stack
+//! and occlude each other. Every part is a set of metric boxes; each pixel's ray is cast
+//! against them (so a box top at depth `Z` spans `fx·L/Z` pixels and boxes off-centre show
+//! their sides). Frame dimensions: outer length 30–60 mm, width 18–35 mm, bar 5–9 mm,
+//! thickness 12–25 mm, skewed toward thin bars and wide holes so that many flat links are
+//! graspable across a bar; one or two lots (sizes) per bin, steel or painted.
+//!
+//! From that one geometry the module renders:
+//! - `clean_depth`: the exact depth, quantised to units, with a reading everywhere;
+//! - `depth`: a structured-light-like sensor: Gaussian noise growing with depth
+//!   (σ ≈ 0.8 mm at the rim to 1.4 mm at the floor), a gentle low-frequency wobble, mixed
+//!   ("flying") pixels at discontinuities, projector shadows (no reading) on the left side
+//!   of raised edges, sparse dropouts (~0.5 %), dropouts on steep faces and a few blobs;
+//! - `ir`: 8-bit intensity lit by an emitter at the camera (albedo × cos / z², dark parts,
+//!   brighter bin, specular glints on steel, ambient occlusion, projector shadows,
+//!   vignetting, speckle);
+//! - `rgb`: the same scene in colour under a ceiling light (tote colour, steel-grey or
+//!   painted parts, dirt texture, highlights, noise).
+//!
+//! # Labels (SPEC §4, §5)
+//! Positives come from the ground-truth processor (SPEC §3) run on `clean_depth` with the
+//! angle sets, at the gripper of [`SynthParams`]. Seeds are graspable pixels with the
+//! longest run of positive angles, at least 15 px apart; θ is the circular mean of that run
+//! (not of all positive angles: a pixel may be positive in a wide or split cone). From the
+//! seed a rectangle grows along the jaw axis `v` (at most 1.2 plate widths) and along the
+//! closing axis `u` while every pixel under it (centre within 0.4 px of it) is positive at θ
+//! (the processor angles within one step of θ), trying `v`-first, `u`-first and alternating
+//! growth and keeping the largest; the `v` edge is kept strictly the longest (≥ 4 px; `u`
+//! ≥ 3 px), so the label's ground-truth orientation — perpendicular to its longest edge — is θ.
+//! A rectangle is kept only if
+//! - its centre is positive by [`ground_truth::pose_positive`] at θ, θ ± π/24 and θ ± π/12;
+//! - at least 80 % of the training poses SPEC §5 derives from it (pixel under it × processor
+//!   angle within ±π/12 of θ) are really positive. (With the default gripper, 15 mm between
+//!   the plates' inner faces, a 5–9 mm bar admits a cone of roughly ±5–20° depending on
+//!   where across it the centre lies, so ±π/12 cannot hold everywhere; in practice the kept
+//!   labels score 0.8–1.0, about 0.93 on average.)
+//!
+//! Negatives — empty floor, walls/rim/table, flat part tops, just beside positives, part
+//! edges the gripper cannot take — are 15–40 px rectangles at random angles that contain no
+//! pixel of the graspable mask dilated by 2 px, so every pose inside them is negative; about
+//! as many as positives (at least 8), the challenging kinds drawn twice as often, none
+//! overlapping another. Every label is inside the image and passes [`labels::validate`].
+//!
+//! Everything is a pure function of the seed and the parameters: the generator draws from
+//! its own PRNG ([`Xoshiro256`], SplitMix64-seeded xoshiro256**), one forked stream per
+//! stage, so a seed renders the same scene in every version that keeps [`GENERATOR`].
+//!
+//! # Stages (one submodule each)
+//! `layout` samples the tote and the parts (`tote`, `parts`: their shapes), `raster` casts
+//! the rays, `sensor` adds the depth camera's noise, `shading` renders IR and RGB, and
+//! `positives` and `negatives` draw the labels; `geom` and `noise` are shared helpers.
+
+mod geom;
+mod layout;
+mod negatives;
+mod noise;
+mod parts;
+mod positives;
+mod raster;
+mod sensor;
+mod shading;
+mod tote;
+
+use std::path::Path;
+
+use crate::gripper::Gripper;
+use crate::ground_truth::{self, DEFAULT_ANGLE_STEP, Params as GtParams};
+use crate::imaging::{self, DepthImage, IrImage};
+use crate::labels::{self, Label};
+use crate::rng::{Xoshiro256, splitmix64};
+
+use layout::sample_layout;
+use negatives::negative_labels;
+use positives::{AngleSets, POS_RULE, positive_labels};
+use raster::{edge_map, raycast, to_units};
+use sensor::sensor_depth;
+use shading::{ambient_occlusion, render_ir, render_rgb};
+
+/// The generator's name and version, written into each scene's `.json`.
+pub const GENERATOR: &str = "grasplab synth v1";
+
+/// What to render (SPEC §1–§2 defaults: 640×480, `fx` 475, millimetre units).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SynthParams {
+    /// Image width in pixels (at least 64).
+    pub width: u32,
+    /// Image height in pixels (at least 64).
+    pub height: u32,
+    /// Focal length in pixels (SPEC §2, default 475).
+    pub fx: f64,
+    /// Metres per depth unit (SPEC §1, default 0.001).
+    pub depth_scale: f64,
+    /// The gripper the labels are computed for (SPEC §2).
+    pub gripper: Gripper,
+    /// Inclusive range of the number of parts placed in the bin (default `(8, 24)`).
+    pub parts: (usize, usize),
+}
+
+impl Default for SynthParams {
+    fn default() -> Self {
+        Self {
+            width: 640,
+            height: 480,
+            fx: crate::camera::DEFAULT_FX,
+            depth_scale: crate::camera::DEFAULT_DEPTH_SCALE,
+            gripper: Gripper::default(),
+            parts: (8, 24),
+        }
+    }
+}
+
+/// One rendered scene: images of one camera shot and its labels (SPEC §1, §4).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SynthScene {
+    /// Sensor-like depth in `depth_scale` units; `0` = no reading.
+    pub depth: DepthImage,
+    /// The exact depth in the same units, a reading at every pixel (for exact evaluation).
+    pub clean_depth: DepthImage,
+    /// 8-bit IR intensity (`bits: 8`).
+    pub ir: IrImage,
+    /// Colour image registered to the depth.
+    pub rgb: image::RgbImage,
+    /// Positive and negative labels, all inside the image and valid (SPEC §4).
+    pub labels: Vec<Label>,
+    /// Focal length in pixels used to render.
+    pub fx: f64,
+    /// Metres per depth unit.
+    pub depth_scale: f64,
+    /// The seed this scene was rendered from.
+    pub seed: u64,
+}
+
+/// Renders the scene of `seed` (a pure function of `seed` and `params`; see the module docs).
+///
+/// Positive labels are computed from the noise-free depth by the ground-truth processor
+/// (SPEC §3) with `params.gripper`, `params.fx` and the default angle step; negatives avoid
+/// its graspable mask (SPEC §4–§5). Typically 8–20 positives and about as many negatives.
+///
+/// # Panics
+/// If the image is smaller than 64×64, `fx` or `depth_scale` is not positive and finite,
+/// or the gripper is invalid ([`Gripper::validate`]).
+pub fn render(seed: u64, params: &SynthParams) -> SynthScene {
+    assert!(params.width >= 64 && params.height >= 64, "synthetic scenes need at least 64×64 pixels");
+    assert!(params.fx.is_finite() && params.fx > 0.0, "fx must be positive");
+    assert!(params.depth_scale.is_finite() && params.depth_scale > 0.0, "depth_scale must be positive");
+    let mut root = Xoshiro256::new(seed ^ 0x6772_6173_706C_6162); // "grasplab"
+    let mut layout_rng = root.fork();
+    let mut depth_rng = root.fork();
+    let mut ir_rng = root.fork();
+    let mut rgb_rng = root.fork();
+    let mut label_rng = root.fork();
+
+    let layout = sample_layout(&mut layout_rng, params);
+    let raster = raycast(&layout, params);
+    let (w, h) = (params.width, params.height);
+    let scale = params.depth_scale;
+    let clean_depth = DepthImage::new(w, h, raster.z.iter().map(|&z| to_units(z, scale)).collect(), scale);
+    let (units, shadow) = sensor_depth(&raster, params, &mut depth_rng);
+    let depth = DepthImage::new(w, h, units, scale);
+    let ao = ambient_occlusion(&raster);
+    let ir = render_ir(&layout, &raster, &shadow, &ao, &mut ir_rng);
+    let rgb = render_rgb(&layout, &raster, &ao, &mut rgb_rng);
+
+    let gtp = GtParams { gripper: params.gripper, fx: params.fx, angle_step: DEFAULT_ANGLE_STEP };
+    let gt = ground_truth::compute(&clean_depth, &gtp, true).expect("valid ground-truth parameters");
+    let sets =
+        AngleSets { gt: &gt, bits: gt.angle_bits.as_deref().expect("computed with angles"), w: w as i64, h: h as i64 };
+    let target = label_rng.int(8, 20);
+    let mut labels = positive_labels(&sets, &clean_depth, &gtp, &mut label_rng, target, POS_RULE);
+    let edges = edge_map(&raster);
+    let n_neg = (labels.len() + label_rng.int(0, 2)).clamp(8, 22);
+    let negatives = negative_labels(&raster, &gt, &edges, &labels, &mut label_rng, n_neg);
+    labels.extend(negatives);
+
+    SynthScene { depth, clean_depth, ir, rgb, labels, fx: params.fx, depth_scale: scale, seed }
+}
+
+/// The seed of scene `index` (0-based) of a [`generate`] run with `seed`.
+pub fn scene_seed(seed: u64, index: usize) -> u64 {
+    let mut s = seed ^ (index as u64 + 1).wrapping_mul(0xD1B5_4A32_D192_ED03);
+    splitmix64(&mut s)
+}
+
+fn io_err(e: imaging::ImagingError) -> std::io::Error {
+    std::io::Error::other(e.to_string())
+}
+
+/// Writes a scene into `dir` as `{name}.depth.png` (16-bit units), `{name}.depth-clean.png`,
+/// `{name}.ir.png` (8-bit grey), `{name}.rgb.png`, `{name}.labels.json` (the thesis's JSON,
+/// SPEC §4) and `{name}.json` (`depth_scale`, `fx`, `seed`, `generator`).
+pub fn write_scene(dir: &Path, name: &str, scene: &SynthScene) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    std::fs::write(dir.join(format!("{name}.depth.png")), scene.depth.to_png16().map_err(io_err)?)?;
+    std::fs::write(dir.join(format!("{name}.depth-clean.png")), scene.clean_depth.to_png16().map_err(io_err)?)?;
+    let ir = imaging::png_gray8(scene.ir.width, scene.ir.height, scene.ir.to_gray8()).map_err(io_err)?;
+    std::fs::write(dir.join(format!("{name}.ir.png")), ir)?;
+    std::fs::write(dir.join(format!("{name}.rgb.png")), imaging::png_rgb8(scene.rgb.clone()).map_err(io_err)?)?;
+    std::fs::write(dir.join(format!("{name}.labels.json")), labels::to_thesis_json(&scene.labels))?;
+    let meta = serde_json::json!({
+        "depth_scale": scene.depth_scale,
+        "fx": scene.fx,
+        "seed": scene.seed,
+        "generator": GENERATOR,
+    });
+    std::fs::write(dir.join(format!("{name}.json")), serde_json::to_string_pretty(&meta)?)?;
+    Ok(())
+}
+
+/// Renders and writes `scenes` scenes named `scene-0001`, `scene-0002`, …; scene `i`
+/// (0-based) uses [`scene_seed`]`(seed, i)`. Returns the names in order.
+/// `on_scene` sees each scene once it is written (e.g. to report progress).
+pub fn generate(
+    dir: &Path,
+    scenes: usize,
+    seed: u64,
+    params: &SynthParams,
+    mut on_scene: impl FnMut(&str, &SynthScene),
+) -> std::io::Result<Vec<String>> {
+    let mut names = Vec::with_capacity(scenes);
+    for i in 0..scenes {
+        let name = format!("scene-{:04}", i + 1);
+        let scene = render(scene_seed(seed, i), params);
+        write_scene(dir, &name, &scene)?;
+        on_scene(&name, &scene);
+        names.push(name);
+    }
+    Ok(names)
+}
+
+#[cfg(test)]
+mod tests {
+    use std::f64::consts::PI;
+
+    use super::geom::rect_pixels;
+    use super::positives::label_truth;
+    use super::*;
+    use crate::geometry::angle_diff;
+    use crate::labels::LabelClass;
+
+    fn small() -> SynthParams {
+        SynthParams { width: 320, height: 240, parts: (6, 12), ..SynthParams::default() }
+    }
+
+    #[test]
+    fn scenes_are_deterministic_and_labels_truthful() {
+        let p = small();
+        let s = render(42, &p);
+        assert_eq!(s, render(42, &p), "same seed, same scene");
+        assert_ne!(s.depth, render(43, &p).depth);
+        check_scene(&s, &p, true);
+    }
+
+    fn check_scene(s: &SynthScene, p: &SynthParams, need_positives: bool) {
+        let (w, h) = (p.width, p.height);
+        for (name, (iw, ih)) in [
+            ("depth", (s.depth.width, s.depth.height)),
+            ("clean", (s.clean_depth.width, s.clean_depth.height)),
+            ("ir", (s.ir.width, s.ir.height)),
+            ("rgb", s.rgb.dimensions()),
+        ] {
+            assert_eq!((iw, ih), (w, h), "{name} size");
+        }
+        assert_eq!(s.ir.bits, 8);
+        let missing = s.depth.units.iter().filter(|&&u| u == 0).count();
+        assert!(missing > 0 && missing < (w * h / 8) as usize, "missing readings {missing}");
+        assert!(s.clean_depth.units.iter().all(|&u| u != 0));
+
+        let gtp = GtParams { gripper: p.gripper, fx: p.fx, angle_step: DEFAULT_ANGLE_STEP };
+        let gt = ground_truth::compute(&s.clean_depth, &gtp, true).unwrap();
+        let pos: Vec<&Label> = s.labels.iter().filter(|l| l.class == LabelClass::Positive).collect();
+        let neg: Vec<&Label> = s.labels.iter().filter(|l| l.class == LabelClass::Negative).collect();
+        assert!(
+            !neg.is_empty() && (!need_positives || !pos.is_empty()),
+            "{} positives, {} negatives",
+            pos.len(),
+            neg.len()
+        );
+        for l in &s.labels {
+            labels::validate(l.class, l.rect.points, w, h).unwrap();
+        }
+        for l in &pos {
+            let c = l.rect.center();
+            let (x, y) = (c[0].round() as u32, c[1].round() as u32);
+            let o = l.rect.grasp_orientation();
+            for k in -2..=2 {
+                let t = o + k as f64 * PI / 24.0;
+                assert!(ground_truth::pose_positive(&s.clean_depth, &gtp, x, y, t), "label {l:?} at {t}");
+            }
+            let sets = AngleSets { gt: &gt, bits: gt.angle_bits.as_deref().unwrap(), w: w as i64, h: h as i64 };
+            assert!(label_truth(&sets, &l.rect, o) >= POS_RULE.min_truth, "{l:?}");
+            // The grasp direction is perpendicular to the strictly longest edge.
+            assert!((l.rect.width() - l.rect.height()).abs() >= 0.99);
+            // Every pixel inside is positive at the label's orientation.
+            for (px, py) in rect_pixels(&l.rect, 0.0, w, h) {
+                let angles = gt.positive_angles(px, py);
+                assert!(angles.iter().any(|&a| angle_diff(a, o) <= PI / 12.0), "({px},{py}) in {l:?}");
+            }
+        }
+        for l in &neg {
+            for (px, py) in rect_pixels(&l.rect, 0.5, w, h) {
+                assert!(!gt.mask[(py * w + px) as usize], "graspable ({px},{py}) in negative {l:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn full_size_scene_and_files() {
+        let p = SynthParams::default();
+        let s = render(7, &p);
+        check_scene(&s, &p, true);
+        let dir = tempfile::tempdir().unwrap();
+        let names = generate(dir.path(), 2, 5, &small(), |_, _| {}).unwrap();
+        assert_eq!(names, vec!["scene-0001", "scene-0002"]);
+        for suffix in ["depth.png", "depth-clean.png", "ir.png", "rgb.png", "labels.json", "json"] {
+            assert!(dir.path().join(format!("scene-0001.{suffix}")).is_file(), "{suffix}");
+        }
+        let meta: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.path().join("scene-0002.json")).unwrap()).unwrap();
+        assert_eq!(meta["seed"], scene_seed(5, 1));
+        assert_eq!(meta["generator"], GENERATOR);
+        let bytes = std::fs::read(dir.path().join("scene-0001.depth.png")).unwrap();
+        let d = imaging::decode_depth(&bytes, 0.001, imaging::Limits::default()).unwrap();
+        assert_eq!(d, render(scene_seed(5, 0), &small()).depth);
+        let text = std::fs::read_to_string(dir.path().join("scene-0001.labels.json")).unwrap();
+        assert!(!labels::from_thesis_json(&text).unwrap().is_empty());
+    }
+
+    #[test]
+    fn odd_parameters_do_not_panic() {
+        let tiny = SynthParams { width: 64, height: 64, ..SynthParams::default() };
+        let s = render(1, &tiny);
+        assert_eq!(s.depth.units.len(), 64 * 64);
+        let empty = SynthParams { parts: (0, 0), depth_scale: 0.0001, ..small() };
+        let s = render(2, &empty);
+        assert!(s.labels.iter().all(|l| l.class == LabelClass::Negative) && !s.labels.is_empty());
+        assert!(s.clean_depth.units.iter().all(|&u| u > 5000), "0.1 mm units");
+    }
+
+    /// The label invariants over many seeds (slow: run with `--ignored`).
+    #[test]
+    #[ignore]
+    fn many_seeds_hold_the_invariants() {
+        let mut counts = Vec::new();
+        for (p, seeds) in [(small(), 100..130u64), (SynthParams::default(), 200..210)] {
+            for seed in seeds {
+                let s = render(seed, &p);
+                check_scene(&s, &p, false);
+                let pos = s.labels.iter().filter(|l| l.class == LabelClass::Positive).count();
+                counts.push((p.width, pos, s.labels.len() - pos));
+            }
+        }
+        eprintln!("(width, positives, negatives): {counts:?}");
+    }
+}
