@@ -1,6 +1,8 @@
 //! Inference through tract on the shipped models, on a synthetic 640×480 bin scene.
 //!
-//! - `multigrasp/640x480`: SPEC §8 in full, 165 patches × 900 poses plus 36 re-evaluated angles
+//! - `multigrasp-exact/640x480`: the default detection method (ground truth on the sensor
+//!   depth, robustness, 60 candidates scored on their own patches; target ≤ 300 ms).
+//! - `multigrasp/640x480`: `method=thesis`, SPEC §8 in full, 165 patches × 900 poses plus 36 re-evaluated angles
 //!   per patch with positives (issue target: ≤ 300 ms p50 on the 2-core development machine).
 //! - `classify/900-poses-one-patch`: `scoring::classify` as `POST /classify` runs it, on 900
 //!   poses sharing one patch cut from the image (SPEC §5): the trunk once (target: ≤ 5 ms).
@@ -14,7 +16,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use grasplab::classifier::Model;
 use grasplab::geometry::GraspPose;
 use grasplab::gripper::Gripper;
-use grasplab::multigrasp::{self, Params, grid_poses};
+use grasplab::multigrasp::{self, Method, Options, grid_poses};
 use grasplab::patch::Shot;
 use grasplab::scoring::{self, patch_for};
 use grasplab::synth::{SynthParams, render};
@@ -31,8 +33,12 @@ fn bench(c: &mut Criterion) {
         let model = Model::load(&models.join(format!("{name}.onnx"))).expect("shipped model");
         let mut g = c.benchmark_group(name);
         g.sample_size(20);
+        let thesis = Options { method: Method::Thesis, ..Options::default() };
         g.bench_function("multigrasp/640x480", |b| {
-            b.iter(|| multigrasp::run(&model, &shot, &Params::default()).expect("multigrasp"))
+            b.iter(|| multigrasp::run(&model, &shot, &thesis).expect("multigrasp"))
+        });
+        g.bench_function("multigrasp-exact/640x480", |b| {
+            b.iter(|| multigrasp::run(&model, &shot, &Options::default()).expect("multigrasp"))
         });
         let crop = shot.crop_at(320.0, 240.0).expect("depth");
         // What `POST /classify` runs for 900 poses that share one patch (one centre, 900 angles):

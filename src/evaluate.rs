@@ -43,8 +43,6 @@ pub enum EvalError {
 /// Thresholds on the success probability (SPEC §7).
 pub const THRESHOLDS: [f64; 3] = [0.5, 0.7, 0.9];
 
-
-
 /// Counts at one threshold.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct Counts {
@@ -313,9 +311,7 @@ pub fn score_detection(
     let (label, parts) = regions(&exact.mask, clean.width as usize);
     let hits: Vec<Option<(u32, u32)>> = grasps
         .par_iter()
-        .map(|g| {
-            ground_truth::positive_near(clean, gt, g.x, g.y, g.theta, GRASPABLE_WITHIN_PX, GRASPABLE_WITHIN_DEG)
-        })
+        .map(|g| ground_truth::positive_near(clean, gt, g.x, g.y, g.theta, GRASPABLE_WITHIN_PX, GRASPABLE_WITHIN_DEG))
         .collect();
     q.scenes += 1;
     q.returned += grasps.len();
@@ -400,9 +396,8 @@ pub fn detection_quality(
                     .iter()
                     .map(|g| GraspPose { x: g.x, y: g.y, theta: g.theta })
                     .collect(),
-                Detector::GroundTruthOnSensor => {
-                    ground_truth_on_sensor(&shot, multigrasp::DEFAULT_TOP_K, id as u64).map_err(|e| model_err(e.into()))?
-                }
+                Detector::GroundTruthOnSensor => ground_truth_on_sensor(&shot, multigrasp::DEFAULT_TOP_K, id as u64)
+                    .map_err(|e| model_err(e.into()))?,
             };
             elapsed[k] += started.elapsed().as_secs_f64() * 1e3;
             score_detection(&mut out[k], &clean, &gt, &grasps).map_err(|e| model_err(e.into()))?;
@@ -443,7 +438,12 @@ pub fn format_detection(rows: &[DetectionQuality]) -> String {
 
 /// Of the `k` best grasps on a real frame, how many lie on an object: their centre at least
 /// [`ON_OBJECT_M`] nearer than the empty bin `background` there (SPEC §9).
-pub fn on_objects(shot: &Shot, background: &crate::imaging::DepthImage, grasps: &[GraspPose], k: usize) -> (usize, usize) {
+pub fn on_objects(
+    shot: &Shot,
+    background: &crate::imaging::DepthImage,
+    grasps: &[GraspPose],
+    k: usize,
+) -> (usize, usize) {
     let top = &grasps[..k.min(grasps.len())];
     let on = top
         .iter()

@@ -124,8 +124,8 @@ impl MultigraspArgs {
             Some(HolesArg::Unknown) => Holes::Unknown,
         };
         let centre = ((width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0);
-        let principal_point =
-            (self.cx.is_some() || self.cy.is_some()).then(|| (self.cx.unwrap_or(centre.0), self.cy.unwrap_or(centre.1)));
+        let principal_point = (self.cx.is_some() || self.cy.is_some())
+            .then(|| (self.cx.unwrap_or(centre.0), self.cy.unwrap_or(centre.1)));
         let opts = Options {
             method,
             params,
@@ -162,7 +162,10 @@ pub fn multigrasp(a: MultigraspArgs) -> Result<(), CliError> {
             out.poses_evaluated,
             timings.inference
         );
-        println!("{:>8} {:>8} {:>7} {:>6} {:>8} {:>8} {:>8}", "x", "y", "θ (°)", "score", "depth m", "width px", "geometry");
+        println!(
+            "{:>8} {:>8} {:>7} {:>6} {:>8} {:>8} {:>8}",
+            "x", "y", "θ (°)", "score", "depth m", "width px", "geometry"
+        );
         for g in &out.grasps {
             let geometry = match g.geometry.status {
                 multigrasp::GeometryStatus::Clear => "clear",

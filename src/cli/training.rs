@@ -148,7 +148,10 @@ fn detectors() -> Vec<(String, Detector)> {
     vec![
         ("ground truth on sensor depth (baseline)".into(), Detector::GroundTruthOnSensor),
         ("thesis (SPEC §8, threshold 0.5)".into(), Detector::Multigrasp(thesis)),
-        ("exact, rank network × robustness, holes free".into(), Detector::Multigrasp(exact(Ranking::Product, Holes::Free))),
+        (
+            "exact, rank network × robustness, holes free".into(),
+            Detector::Multigrasp(exact(Ranking::Product, Holes::Free)),
+        ),
         ("exact, rank network, holes free".into(), Detector::Multigrasp(exact(Ranking::Network, Holes::Free))),
         ("exact, rank robustness, holes free".into(), Detector::Multigrasp(exact(Ranking::Geometry, Holes::Free))),
         (

@@ -171,7 +171,7 @@ pub fn render(seed: u64, params: &SynthParams) -> SynthScene {
     let ir = render_ir(&layout, &raster, &shadow, &ao, &mut ir_rng);
     let rgb = render_rgb(&layout, &raster, &ao, &mut rgb_rng);
 
-    let gtp = GtParams { gripper: params.gripper, fx: params.fx, angle_step: DEFAULT_ANGLE_STEP };
+    let gtp = GtParams { gripper: params.gripper, fx: params.fx, angle_step: DEFAULT_ANGLE_STEP, ..Default::default() };
     let gt = ground_truth::compute(&clean_depth, &gtp, true).expect("valid ground-truth parameters");
     let sets =
         AngleSets { gt: &gt, bits: gt.angle_bits.as_deref().expect("computed with angles"), w: w as i64, h: h as i64 };
@@ -275,7 +275,7 @@ mod tests {
         assert!(missing > 0 && missing < (w * h / 8) as usize, "missing readings {missing}");
         assert!(s.clean_depth.units.iter().all(|&u| u != 0));
 
-        let gtp = GtParams { gripper: p.gripper, fx: p.fx, angle_step: DEFAULT_ANGLE_STEP };
+        let gtp = GtParams { gripper: p.gripper, fx: p.fx, angle_step: DEFAULT_ANGLE_STEP, ..Default::default() };
         let gt = ground_truth::compute(&s.clean_depth, &gtp, true).unwrap();
         let pos: Vec<&Label> = s.labels.iter().filter(|l| l.class == LabelClass::Positive).collect();
         let neg: Vec<&Label> = s.labels.iter().filter(|l| l.class == LabelClass::Negative).collect();

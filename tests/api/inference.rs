@@ -6,7 +6,7 @@ use grasplab::classifier::Model;
 use grasplab::geometry::GraspPose;
 use grasplab::gripper::Gripper;
 use grasplab::imaging::{IrImage, png_gray8};
-use grasplab::multigrasp::{self, Params};
+use grasplab::multigrasp::{self, Method, Options};
 use grasplab::patch::Shot;
 use grasplab::scoring::patch_for;
 use grasplab::synth::{SynthParams, SynthScene, render};
@@ -139,18 +139,22 @@ async fn classify_scores_equal_the_onnx_on_the_spec_patch() {
 async fn multigrasp_answers_json_and_png() {
     let server = loaded(|_| {}).await;
     let s = scene(640, 480);
-    let r = post(&server, "/multigrasp", &frame_parts(&s)).await;
+    let m = shipped("grasp-ir-depth");
+    let frame = Shot { depth: &s.depth, ir: Some(&s.ir), fx: s.fx, gripper: Gripper::default() };
+
+    // method=thesis is SPEC §8 exactly: the library's thesis answer, grasp for grasp.
+    let mut parts = frame_parts(&s);
+    parts.push(("method", b"thesis".to_vec()));
+    let r = post(&server, "/multigrasp", &parts).await;
     assert_eq!(r.status, StatusCode::OK, "{}", String::from_utf8_lossy(&r.body));
     let v = r.json();
-    assert_eq!(v["patches"], 165);
+    assert_eq!((v["method"].as_str(), v["patches"].as_u64()), (Some("thesis"), Some(165)));
     assert!(v["poses_evaluated"].as_u64().unwrap() >= 165 * 900);
     for key in ["decode", "inference", "total"] {
         assert!(v["timings_ms"][key].as_f64().is_some_and(|t| t >= 0.0), "{key}");
     }
-    // The library's answer on the same frame, grasp for grasp.
-    let m = shipped("grasp-ir-depth");
-    let frame = Shot { depth: &s.depth, ir: Some(&s.ir), fx: s.fx, gripper: Gripper::default() };
-    let want = multigrasp::run(&m, &frame, &Params::default()).unwrap();
+    let thesis = Options { method: Method::Thesis, ..Options::default() };
+    let want = multigrasp::run(&m, &frame, &thesis).unwrap();
     let got = v["grasps"].as_array().unwrap();
     assert_eq!(got.len(), want.grasps.len());
     assert!(!got.is_empty());
@@ -162,6 +166,28 @@ async fn multigrasp_answers_json_and_png() {
         }
     }
 
+    // The default method: best first, at most 20, each score what /classify says of the pose.
+    let r = post(&server, "/multigrasp", &frame_parts(&s)).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", String::from_utf8_lossy(&r.body));
+    let v = r.json();
+    assert_eq!(v["method"], "exact");
+    let got = v["grasps"].as_array().unwrap().clone();
+    assert!(!got.is_empty() && got.len() <= 20, "{} grasps", got.len());
+    let want = multigrasp::run(&m, &frame, &Options::default()).unwrap();
+    assert_eq!(got.len(), want.grasps.len());
+    for (g, w) in got.iter().zip(&want.grasps) {
+        assert_eq!((g["x"].as_f64().unwrap(), g["y"].as_f64().unwrap()), (w.x, w.y));
+        assert_eq!(g["geometry"]["status"], "clear", "the exact method proposes only clear poses: {g}");
+        assert_eq!(g["position_m"][2].as_f64().unwrap(), w.depth_m);
+    }
+    let poses: Vec<Value> = got.iter().map(|g| json!({"x": g["x"], "y": g["y"], "theta": g["theta"]})).collect();
+    let mut parts = frame_parts(&s);
+    parts.push(("poses", Value::from(poses).to_string().into_bytes()));
+    let scores = post(&server, "/classify", &parts).await.json();
+    for (g, c) in got.iter().zip(scores["scores"].as_array().unwrap()) {
+        assert_eq!(g["score"], c["score"], "one score per pose: {g} vs {c}");
+    }
+
     let r = post(&server, "/multigrasp?format=png", &frame_parts(&s)).await;
     assert_eq!(r.status, StatusCode::OK);
     assert_eq!(r.content_type, "image/png");
@@ -171,9 +197,14 @@ async fn multigrasp_answers_json_and_png() {
     // Stored scene: the annotator's predict.
     let up = server.upload(&frame_parts(&s)).await;
     let id = up.json()["id"].as_i64().unwrap();
-    let r = server.json("POST", &format!("/api/scenes/{id}/multigrasp"), &json!({"threshold": 0.5})).await;
+    let r = server.json("POST", &format!("/api/scenes/{id}/multigrasp"), &json!({})).await;
     assert_eq!(r.status, StatusCode::OK, "{}", String::from_utf8_lossy(&r.body));
     assert_eq!(r.json()["grasps"].as_array().unwrap().len(), want.grasps.len());
+    // A threshold bounds the exact method's scores.
+    let r = server.json("POST", &format!("/api/scenes/{id}/multigrasp"), &json!({"threshold": 0.5})).await;
+    let strict = r.json()["grasps"].as_array().unwrap().clone();
+    assert!(strict.iter().all(|g| g["score"].as_f64().unwrap() >= 0.5));
+    assert_eq!(strict.len(), want.grasps.iter().filter(|g| g.score >= 0.5).count());
 }
 
 #[tokio::test]
