@@ -198,7 +198,11 @@ fn slab(a: f64, b: f64, h: f64) -> Option<(f64, f64)> {
 
 impl Footprints {
     fn build(params: &Params, angles: &[(f64, f64)], z: f64) -> Self {
-        let sizes = params.plate_sizes(z);
+        Self::with_sizes(angles, params.plate_sizes(z))
+    }
+
+    /// The footprints of plates of sizes `(Dp, Wp, Tp)` in pixels.
+    fn with_sizes(angles: &[(f64, f64)], sizes: (f64, f64, f64)) -> Self {
         let (dp, wp, tp) = sizes;
         let r = reach(sizes);
         let mut spans = Vec::new();
@@ -367,6 +371,67 @@ fn threshold(z: f64, epsilon: f64, scale: f64) -> u32 {
         t += 1;
     }
     t.min(u32::MAX as u64) as u32
+}
+
+/// Consecutive candidate depth units whose plates differ by less than [`BUCKET_PX`].
+struct Bucket {
+    /// Index of its first unit in the sorted unit list.
+    first: usize,
+    /// Units in it.
+    count: usize,
+    /// Its nearest and farthest unit (as unit values, to be scaled).
+    near: f64,
+    far: f64,
+}
+
+impl Bucket {
+    fn len(&self) -> usize {
+        self.count
+    }
+}
+
+/// How far (pixels) plate sizes may differ within a bucket: small, so that few poses fall
+/// between its inner and outer footprints.
+const BUCKET_PX: f64 = 0.08;
+/// The most units in one bucket.
+const BUCKET_UNITS: usize = 64;
+
+/// Groups sorted `units` into buckets (see `compute`).
+fn buckets(params: &Params, units: &[u16], scale: f64) -> Vec<Bucket> {
+    let mut out: Vec<Bucket> = Vec::new();
+    let mut start = 0;
+    while start < units.len() {
+        let (d0, w0, t0) = params.plate_sizes(units[start] as f64 * scale);
+        let mut end = start + 1;
+        while end < units.len() && end - start < BUCKET_UNITS {
+            let (d, w, t) = params.plate_sizes(units[end] as f64 * scale);
+            if d0 - d > BUCKET_PX || w0 - w > BUCKET_PX || t0 - t > BUCKET_PX {
+                break;
+            }
+            end += 1;
+        }
+        out.push(Bucket { first: start, count: end - start, near: units[start] as f64, far: units[end - 1] as f64 });
+        start = end;
+    }
+    out
+}
+
+/// A margin in pixels that absorbs rounding in the conservative footprints.
+const SAFE_PX: f64 = 1e-6;
+
+/// Plate sizes whose footprint lies inside the footprint of every depth between the sizes
+/// `near` (largest) and `far` (smallest): the plate offset at the middle, the thickness less
+/// half the spread of offsets (each plate is a slab `|a − k·Dp/2| ≤ Tp/2`, convex in `Dp`),
+/// the smallest width.
+fn inner_sizes(near: (f64, f64, f64), far: (f64, f64, f64)) -> (f64, f64, f64) {
+    let spread = (near.0 - far.0) / 2.0;
+    ((near.0 + far.0) / 2.0, far.1 - SAFE_PX, (far.2 - spread - SAFE_PX).max(0.0))
+}
+
+/// Plate sizes whose footprint contains the footprint of every depth between `near` and `far`.
+fn outer_sizes(near: (f64, f64, f64), far: (f64, f64, f64)) -> (f64, f64, f64) {
+    let spread = (near.0 - far.0) / 2.0;
+    ((near.0 + far.0) / 2.0, near.1 + SAFE_PX, near.2 + spread + SAFE_PX)
 }
 
 /// The processor's result for one depth image.
@@ -597,7 +662,12 @@ pub fn compute(depth: &DepthImage, params: &Params, with_angles: bool) -> Result
         u != 0 && (narrow[u] || reach_max[i] >= thresh[u])
     };
 
-    // Footprints for the depth values of candidate pixels only.
+    // Footprints for the depth values of candidate pixels only. Neighbouring depth units
+    // (0.1 mm ones above all) have plates that differ by a fraction of a pixel: they share a
+    // bucket with two conservative footprints, `inner` (in every exact footprint of the bucket)
+    // and `outer` (containing each). A pose blocked on `inner` is negative, one free on `outer`
+    // positive; only the rare pose in between needs its unit's exact footprint, built on first
+    // use. So the mask is exactly the definition's while far fewer footprints are built.
     let mut needed = vec![false; 65536];
     for i in 0..w * h {
         if candidate(i) {
@@ -605,18 +675,68 @@ pub fn compute(depth: &DepthImage, params: &Params, with_angles: bool) -> Result
         }
     }
     let units: Vec<u16> = (1..=u16::MAX).filter(|&u| needed[u as usize]).collect();
-    let built: Vec<Footprints> =
-        units.par_iter().map(|&u| Footprints::build(params, &trig, u as f64 * scale)).collect();
+    let buckets = buckets(params, &units, scale);
+    let shared: Vec<Option<(Footprints, Footprints)>> = buckets
+        .par_iter()
+        .map(|b| {
+            (b.len() > 1).then(|| {
+                let (lo, hi) = (params.plate_sizes(b.near * scale), params.plate_sizes(b.far * scale));
+                (Footprints::with_sizes(&trig, inner_sizes(lo, hi)), Footprints::with_sizes(&trig, outer_sizes(lo, hi)))
+            })
+        })
+        .collect();
+    // A unit's exact footprints: built now for single-unit buckets, on demand for the others.
+    let exact: Vec<std::sync::OnceLock<Footprints>> = units.iter().map(|_| std::sync::OnceLock::new()).collect();
     let mut index = vec![u32::MAX; 65536];
-    for (k, &u) in units.iter().enumerate() {
-        index[u as usize] = k as u32;
+    let mut bucket_of = vec![u32::MAX; 65536];
+    for (k, b) in buckets.iter().enumerate() {
+        for (i, &u) in units.iter().enumerate().skip(b.first).take(b.len()) {
+            index[u as usize] = i as u32;
+            bucket_of[u as usize] = k as u32;
+        }
+        if b.len() == 1 {
+            let u = units[b.first];
+            let _ = exact[b.first].set(Footprints::build(params, &trig, u as f64 * scale));
+        }
     }
+    let exact_of = |u: u16| -> &Footprints {
+        let i = index[u as usize] as usize;
+        exact[i].get_or_init(|| Footprints::build(params, &trig, u as f64 * scale))
+    };
 
-    let max_span = built.iter().flat_map(|f| f.spans.iter()).map(|sp| (sp.x1 - sp.x0 + 1) as usize).max().unwrap_or(1);
-    let rmq = RowMin::new(free_units, w, max_span);
+    // The longest span any footprint can have: the widest plates are the outer ones of the
+    // nearest bucket (or the nearest unit's own).
+    let widest = buckets.first().map_or(1, |b| {
+        let lo = params.plate_sizes(b.near * scale);
+        let sizes = outer_sizes(lo, lo);
+        (sizes.0 + sizes.2).hypot(sizes.1).ceil() as usize + 4
+    });
+    let rmq = RowMin::new(free_units, w, widest);
     // Level 0 of the table is the free-space image itself.
     let free_units = &rmq.levels[0];
     let n_angles = result.angles.len();
+    // Whether every pixel of one footprint of one angle lies inside the image and is free.
+    let fits = |f: &Footprint, spans: &[Span], xi: i32, yi: i32, t: u32| -> bool {
+        if f.start != f.end
+            && (xi + (f.min_dx as i32) < 0
+                || xi + (f.max_dx as i32) >= w as i32
+                || yi + (f.min_dy as i32) < 0
+                || yi + (f.max_dy as i32) >= h as i32)
+        {
+            return false;
+        }
+        if f.has_probes
+            && f.probes
+                .iter()
+                .any(|&(dx, dy)| free_units[((yi + dy as i32) as usize) * w + (xi + dx as i32) as usize] < t)
+        {
+            return false;
+        }
+        spans[f.start as usize..f.end as usize].iter().all(|sp| {
+            let yy = (yi + sp.dy as i32) as usize;
+            rmq.min(yy, (xi + sp.x0 as i32) as usize, (xi + sp.x1 as i32) as usize) >= t
+        })
+    };
     let eval_row = |y: usize, mask_row: &mut [bool], mut bits_row: Option<&mut [u64]>| {
         for x in 0..w {
             let i = y * w + x;
@@ -624,29 +744,26 @@ pub fn compute(depth: &DepthImage, params: &Params, with_angles: bool) -> Result
             if !candidate(i) {
                 continue;
             }
-            let fp = &built[index[u as usize] as usize];
             let t = thresh[u as usize];
             let (xi, yi) = (x as i32, y as i32);
-            for (j, f) in fp.per_angle.iter().enumerate().take(n_angles) {
-                if f.start != f.end
-                    && (xi + (f.min_dx as i32) < 0
-                        || xi + (f.max_dx as i32) >= w as i32
-                        || yi + (f.min_dy as i32) < 0
-                        || yi + (f.max_dy as i32) >= h as i32)
-                {
-                    continue;
-                }
-                if f.has_probes
-                    && f.probes
-                        .iter()
-                        .any(|&(dx, dy)| free_units[((yi + dy as i32) as usize) * w + (xi + dx as i32) as usize] < t)
-                {
-                    continue;
-                }
-                let ok = fp.spans[f.start as usize..f.end as usize].iter().all(|sp| {
-                    let yy = (yi + sp.dy as i32) as usize;
-                    rmq.min(yy, (xi + sp.x0 as i32) as usize, (xi + sp.x1 as i32) as usize) >= t
-                });
+            let bounds = shared[bucket_of[u as usize] as usize].as_ref();
+            for j in 0..n_angles {
+                let ok = match bounds {
+                    Some((inner, outer)) => {
+                        if !fits(&inner.per_angle[j], &inner.spans, xi, yi, t) {
+                            false
+                        } else if fits(&outer.per_angle[j], &outer.spans, xi, yi, t) {
+                            true
+                        } else {
+                            let fp = exact_of(u);
+                            fits(&fp.per_angle[j], &fp.spans, xi, yi, t)
+                        }
+                    }
+                    None => {
+                        let fp = exact_of(u);
+                        fits(&fp.per_angle[j], &fp.spans, xi, yi, t)
+                    }
+                };
                 if ok {
                     mask_row[x] = true;
                     match bits_row.as_deref_mut() {

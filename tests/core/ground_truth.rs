@@ -201,3 +201,54 @@ fn real_bin_is_graspable_on_objects_not_on_the_floor() {
     assert_eq!(count_in(340, 240, 470, 420), 0);
     assert_eq!(count_in(120, 250, 200, 420), 0);
 }
+
+/// Smooth terrain in 0.1 mm units: a slope with bumps and a trough, so that nearly every pixel
+/// has its own depth unit and the processor's buckets of neighbouring units are exercised.
+fn terrain(w: u32, h: u32, scale: f64) -> DepthImage {
+    let units = (0..w * h)
+        .map(|i| {
+            let (x, y) = ((i % w) as f64, (i / w) as f64);
+            let bump = 0.025 * (-((x - 20.0).powi(2) + (y - 18.0).powi(2)) / 40.0).exp();
+            let ridge = if (x - 44.0).abs() < 3.5 { 0.03 + 0.0004 * y } else { 0.0 };
+            let z = 0.70 + 0.0006 * x - 0.0003 * y - bump - ridge;
+            (z / scale).round() as u16
+        })
+        .collect();
+    DepthImage::new(w, h, units, scale)
+}
+
+#[test]
+fn tenth_millimetre_terrain_equals_the_reference() {
+    let d = terrain(64, 48, 0.0001);
+    let n = assert_equal_to_reference(&d, &params(475.0));
+    assert!(n > 20, "the terrain has graspable pixels ({n}), so the check is not void");
+    // And every angle, not only the mask.
+    let p = params(475.0);
+    let fast = ground_truth::compute(&d, &p, true).unwrap();
+    for (y, x) in (0..48).step_by(3).flat_map(|y| (0..64).step_by(3).map(move |x| (y, x))) {
+        let want: Vec<f64> = p.angles().into_iter().filter(|&t| reference_pose(&d, &p, x, y, t)).collect();
+        assert_eq!(fast.positive_angles(x as u32, y as u32), want, "({x}, {y})");
+    }
+}
+
+/// The real frame in 0.1 mm units: every angle of sampled pixels equals the literal reference.
+#[test]
+fn real_frame_in_tenth_millimetres_equals_the_reference() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/arc-parallel-jaw/input-0.depth.png");
+    let bytes = std::fs::read(path).expect("the real frame is in the fixtures");
+    let d = grasplab::imaging::decode_depth(&bytes, 0.0001, Default::default()).unwrap();
+    let p = params(619.87);
+    let fast = ground_truth::compute(&d, &p, true).unwrap();
+    let mask_only = ground_truth::compute(&d, &p, false).unwrap();
+    assert_eq!(fast.mask, mask_only.mask);
+    let graspable: Vec<usize> = (0..fast.mask.len()).filter(|&i| fast.mask[i]).collect();
+    assert!(graspable.len() > 500, "{} graspable pixels", graspable.len());
+    // Every 23rd graspable pixel, and a grid of pixels over the bin, graspable or not.
+    let grid = (160..440).step_by(11).flat_map(|y| (120..520).step_by(13).map(move |x| y * 640 + x));
+    let angles = p.angles();
+    for i in graspable.iter().copied().step_by(23).chain(grid) {
+        let (x, y) = ((i % 640) as i64, (i / 640) as i64);
+        let want: Vec<f64> = angles.iter().copied().filter(|&t| reference_pose(&d, &p, x, y, t)).collect();
+        assert_eq!(fast.positive_angles(x as u32, y as u32), want, "({x}, {y})");
+    }
+}
