@@ -81,7 +81,19 @@ pub fn document() -> Value {
     let mut classify_fields = frame.to_vec();
     classify_fields.push(("poses", "string"));
     let mut mg_fields = frame.to_vec();
-    mg_fields.extend([("threshold", "number"), ("stride", "number"), ("padding", "number"), ("reevaluate", "boolean")]);
+    mg_fields.extend([
+        ("method", "string"),
+        ("top_k", "integer"),
+        ("nms_px", "number"),
+        ("nms_deg", "number"),
+        ("holes", "string"),
+        ("cx", "number"),
+        ("cy", "number"),
+        ("threshold", "number"),
+        ("stride", "number"),
+        ("padding", "number"),
+        ("reevaluate", "boolean"),
+    ]);
     let mg_query = json!({"parameters": [{"name": "format", "in": "query", "required": false, "schema": {"enum": ["json", "png"]}}]});
     let mg_ok = json!({"description": "grasps, or with ?format=png the drawn image", "content": {
         "application/json": {"schema": {"$ref": "#/components/schemas/Multigrasp"}},
@@ -119,13 +131,20 @@ pub fn document() -> Value {
                 "Scores": {"type": "object", "required": ["model", "scores"], "properties": {"model": {"type": "string"},
                     "scores": {"type": "array", "items": {"type": "object", "required": ["x", "y", "theta", "score"], "properties": {
                         "x": {"type": "number"}, "y": {"type": "number"}, "theta": {"type": "number"}, "score": {"type": "number"}}}}}},
-                "Grasp": {"type": "object", "required": ["x", "y", "theta", "score", "depth_m", "width_px", "width_m"], "properties": {
-                    "x": {"type": "number"}, "y": {"type": "number"}, "theta": {"type": "number"}, "score": {"type": "number"},
+                "Grasp": {"type": "object", "required": ["x", "y", "theta", "score", "depth_m", "width_px", "width_m", "geometry", "position_m", "closing_axis"], "properties": {
+                    "x": {"type": "number"}, "y": {"type": "number"}, "theta": {"type": "number"},
+                    "score": {"type": "number", "description": "the network's success probability; method exact: what /classify gives for this pose"},
                     "depth_m": {"type": "number", "description": "depth at the grasp centre, metres"},
                     "width_px": {"type": "number", "description": "plate centre distance in pixels"},
-                    "width_m": {"type": "number", "description": "plate centre distance in metres"}}},
-                "Multigrasp": {"type": "object", "required": ["model", "grasps", "patches", "poses_evaluated", "timings_ms"], "properties": {
-                    "model": {"type": "string"}, "grasps": {"type": "array", "items": {"$ref": "#/components/schemas/Grasp"}},
+                    "width_m": {"type": "number", "description": "plate centre distance in metres"},
+                    "geometry": {"type": "object", "required": ["status", "holes"], "properties": {
+                        "status": {"enum": ["clear", "blocked"], "description": "the exact check (docs/spec.md §3) on the sensor depth with the request's hole policy"},
+                        "holes": {"type": ["number", "null"], "description": "share of plate pixels without a reading"}}},
+                    "position_m": {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3, "description": "[X, Y, Z] in the camera frame, metres"},
+                    "closing_axis": {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3, "description": "unit vector in the camera frame"}}},
+                "Multigrasp": {"type": "object", "required": ["model", "method", "grasps", "patches", "poses_evaluated", "timings_ms"], "properties": {
+                    "model": {"type": "string"}, "method": {"enum": ["exact", "thesis"]},
+                    "grasps": {"type": "array", "items": {"$ref": "#/components/schemas/Grasp"}},
                     "patches": {"type": "integer"}, "poses_evaluated": {"type": "integer"},
                     "timings_ms": {"type": "object", "required": ["decode", "inference", "total"], "properties": {
                         "decode": {"type": "number"}, "inference": {"type": "number"}, "total": {"type": "number"}}}}},
@@ -175,7 +194,7 @@ pub fn document() -> Value {
             "/api/models/reload": {"post": op("load models/ again", "200", json_body("Models"), &["401", "403"], json!({}))},
             "/classify": {"post": op("score poses (image pixels, radians) on an image pair", "200", json_body("Scores"), &["400", "401", "403", "413", "422", "503"],
                 multipart_request(&classify_fields, &["depth", "poses"]))},
-            "/multigrasp": {"post": op("grasps all over an image pair (SPEC §8)", "200", mg_ok, &["400", "401", "403", "413", "422", "503"],
+            "/multigrasp": {"post": op("grasps all over an image pair, best first (SPEC §8–§9)", "200", mg_ok, &["400", "401", "403", "413", "422", "503"],
                 merge(mg_query, multipart_request(&mg_fields, &["depth"])))}
         }
     })

@@ -1,8 +1,9 @@
 //! Tests of the library's core (no server): the ground-truth processor against a plain
-//! reference, its invariants, the real RealSense image, and the CLI.
+//! reference, its invariants, the real RealSense image, grasp detection, and the CLI.
 
 mod classifier;
 mod cli;
 mod crash;
+mod detection;
 mod ground_truth;
 mod scenes;

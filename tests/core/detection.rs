@@ -1,0 +1,154 @@
+//! Grasp detection (`multigrasp`) and its measures on hand-made depth maps whose answer is
+//! known: suppression, explanations, the hole policy, P@k and coverage.
+
+use std::path::Path;
+
+use grasplab::classifier::Model;
+use grasplab::evaluate::{DetectionQuality, score_detection};
+use grasplab::geometry::{GraspPose, angle_diff};
+use grasplab::gripper::Gripper;
+use grasplab::ground_truth::{self, Holes};
+use grasplab::imaging::DepthImage;
+use grasplab::multigrasp::{self, GeometryStatus, Method, Options};
+use grasplab::patch::Shot;
+
+use crate::scenes::{fill, flat};
+
+const FX: f64 = 475.0;
+
+fn depth_model() -> Model {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/grasp-depth.onnx");
+    Model::load(&path).expect("the shipped depth model")
+}
+
+/// A floor at 0.70 m with two bars 6 px wide and 4 cm high, `A` at x 40–45 and `B` at x 100–105.
+fn two_bars() -> DepthImage {
+    let mut d = flat(160, 120, 0.70, 0.001);
+    fill(&mut d, 40, 20, 46, 60, 0.66);
+    fill(&mut d, 100, 50, 106, 95, 0.66);
+    d
+}
+
+fn shot(d: &DepthImage) -> Shot<'_> {
+    Shot { depth: d, ir: None, fx: FX, gripper: Gripper::default() }
+}
+
+fn poses(out: &multigrasp::Outcome) -> Vec<GraspPose> {
+    out.grasps.iter().map(|g| GraspPose { x: g.x, y: g.y, theta: g.theta }).collect()
+}
+
+#[test]
+fn precision_at_k_and_coverage_count_what_is_known() {
+    let clean = two_bars();
+    let gt = ground_truth::Params { fx: FX, ..Default::default() };
+    let mut q = DetectionQuality::default();
+    // On bar A across it (correct), then on the open floor (wrong); bar B gets nothing.
+    let grasps = [GraspPose::new(42.5, 40.0, 0.0), GraspPose::new(20.0, 100.0, 0.0)];
+    score_detection(&mut q, &clean, &gt, &grasps).unwrap();
+    assert_eq!((q.scenes, q.returned, q.correct), (1, 2, 1));
+    assert_eq!(q.at_k, [(1, 1), (1, 2), (1, 2)]);
+    assert_eq!(q.precision_at(0), 1.0);
+    assert_eq!(q.precision_at(1), 0.5);
+    assert_eq!(q.covered, (1, 2), "two graspable parts, one with a correct grasp");
+    // Along the bar is not a grasp: both plates would land on it.
+    let mut along = DetectionQuality::default();
+    score_detection(&mut along, &clean, &gt, &[GraspPose::new(42.5, 40.0, std::f64::consts::FRAC_PI_2)]).unwrap();
+    assert_eq!(along.correct, 0);
+}
+
+#[test]
+fn exact_grasps_are_clear_suppressed_and_explained() {
+    let d = two_bars();
+    let m = depth_model();
+    let out = multigrasp::run(&m, &shot(&d), &Options::default()).unwrap();
+    assert_eq!(out.method, Method::Exact);
+    assert!(!out.grasps.is_empty() && out.grasps.len() <= multigrasp::DEFAULT_TOP_K);
+    for g in &out.grasps {
+        assert_eq!(g.geometry.status, GeometryStatus::Clear, "{g:?}");
+        assert_eq!(g.geometry.holes, Some(0.0));
+        assert!((40.0..46.0).contains(&g.x) || (100.0..106.0).contains(&g.x), "on a bar: {g:?}");
+    }
+    // No two grasps inside the default radius (the plate distance at the better one's depth)
+    // unless their angles differ by more than the default 30°.
+    for (i, a) in out.grasps.iter().enumerate() {
+        for b in &out.grasps[i + 1..] {
+            let radius = FX * 0.02 / a.depth_m;
+            let apart = (a.x - b.x).hypot(a.y - b.y) >= radius;
+            assert!(apart || angle_diff(a.theta, b.theta).to_degrees() > 30.0, "{a:?} and {b:?}");
+        }
+    }
+    // An explicit radius and angle: no two grasps within 30 px at all.
+    let wide = Options { nms_px: Some(30.0), nms_deg: Some(90.0), ..Options::default() };
+    let out = multigrasp::run(&m, &shot(&d), &wide).unwrap();
+    for (i, a) in out.grasps.iter().enumerate() {
+        for b in &out.grasps[i + 1..] {
+            assert!((a.x - b.x).hypot(a.y - b.y) >= 30.0, "{a:?} and {b:?}");
+        }
+    }
+    assert!(out.grasps.len() >= 2, "one grasp per bar at least: {}", out.grasps.len());
+    // top_k bounds the answer.
+    let one = multigrasp::run(&m, &shot(&d), &Options { top_k: Some(1), ..Options::default() }).unwrap();
+    assert_eq!(one.grasps.len(), 1);
+}
+
+#[test]
+fn position_is_the_pinhole_projection_of_the_centre() {
+    let d = two_bars();
+    let m = depth_model();
+    let opts = Options { principal_point: Some((70.0, 50.0)), ..Options::default() };
+    let out = multigrasp::run(&m, &shot(&d), &opts).unwrap();
+    for g in &out.grasps {
+        let z = 0.66;
+        assert!((g.depth_m - z).abs() < 1e-9);
+        let want = [(g.x - 70.0) * z / FX, (g.y - 50.0) * z / FX, z];
+        for (a, b) in g.position_m.iter().zip(want) {
+            assert!((a - b).abs() < 1e-12, "{:?} vs {want:?}", g.position_m);
+        }
+        assert!((g.closing_axis[0].hypot(g.closing_axis[1]) - 1.0).abs() < 1e-12 && g.closing_axis[2] == 0.0);
+    }
+    // Without it, the image centre ((W − 1)/2, (H − 1)/2).
+    let g = multigrasp::run(&m, &shot(&d), &Options::default()).unwrap().grasps[0];
+    assert!((g.position_m[0] - (g.x - 79.5) * g.depth_m / FX).abs() < 1e-12);
+}
+
+#[test]
+fn the_hole_policy_keeps_plates_off_a_part_that_dropped_out() {
+    // Bar A's right side is a tall dark block: the sensor sees no reading there (clean: 0.60 m).
+    let mut clean = two_bars();
+    fill(&mut clean, 46, 10, 62, 70, 0.60);
+    let mut sensor = clean.clone();
+    fill(&mut sensor, 46, 10, 62, 70, 0.0);
+    let m = depth_model();
+    let gt = ground_truth::Params { fx: FX, ..Default::default() };
+    let measure = |holes: Holes| {
+        let out = multigrasp::run(&m, &shot(&sensor), &Options { holes, ..Options::default() }).unwrap();
+        let mut q = DetectionQuality::default();
+        score_detection(&mut q, &clean, &gt, &poses(&out)).unwrap();
+        (q, out)
+    };
+    let (free, free_out) = measure(Holes::Free);
+    assert!(free_out.grasps.iter().any(|g| g.x < 50.0), "holes as free space: bar A looks graspable");
+    assert!(free.correct < free.returned, "and those grasps collide with the block");
+    let (unknown, unknown_out) = measure(Holes::Unknown);
+    assert!(!unknown_out.grasps.is_empty());
+    assert!(unknown_out.grasps.iter().all(|g| g.x > 90.0), "only bar B: {:?}", unknown_out.grasps);
+    assert_eq!(unknown.correct, unknown.returned);
+    // The explanation says how much of a plate had no reading.
+    let g = free_out.grasps.iter().find(|g| g.x < 50.0).unwrap();
+    assert!(g.geometry.holes.is_some_and(|h| h > 0.2), "{g:?}");
+}
+
+#[test]
+fn thesis_method_answers_spec_8_unsuppressed() {
+    let d = two_bars();
+    let m = depth_model();
+    let thesis = Options { method: Method::Thesis, ..Options::default() };
+    let out = multigrasp::run(&m, &shot(&d), &thesis).unwrap();
+    assert_eq!(out.method, Method::Thesis);
+    assert_eq!(out.patches, multigrasp::roi_centres(160, 120, 40, 20).len());
+    assert!(out.poses_evaluated >= out.patches * 900);
+    for w in out.grasps.windows(2) {
+        assert!(w[0].score >= w[1].score, "best first");
+    }
+    assert!(out.grasps.iter().all(|g| g.score >= 0.5));
+}
