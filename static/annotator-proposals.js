@@ -6,9 +6,8 @@ import { GraspRect, proposalRect } from './editor.js';
 import { api } from './annotator-api.js';
 import { $, say } from './annotator-dom.js';
 import { chooseModel, modelFits } from './annotator-models.js';
-import { refresh } from './annotator-scene.js';
 import { LiveScore } from './annotator-score.js';
-import { canvas, page } from './annotator-state.js';
+import { canvas, changed, page } from './annotator-state.js';
 
 /** While the server's models are still loading, ask for the list again after this long (unless told). */
 const MODELS_RETRY_MS = 2000;
@@ -69,7 +68,7 @@ export async function loadModels() {
     select.replaceChildren(new Option('no models'));
     say(`Cannot list the models: ${err.message}`, 'error');
   }
-  refresh();
+  changed();
 }
 
 /** Shows the model in use for the selected scene, and greys out the models it cannot feed. */
@@ -89,7 +88,7 @@ export function pickModel(name) {
   modelChoice = name;
   syncModels();
   liveScore.schedule();
-  refresh();
+  changed();
 }
 
 /** Shows `grasps` (from multigrasp) as the proposal overlay, and its count on the page. */
@@ -98,7 +97,7 @@ export function showProposals(grasps) {
   const n = canvas.proposals.length;
   $('#views').dataset.proposals = String(n);
   $('#proposal-count').textContent = n ? `${n} proposal${n === 1 ? '' : 's'}` : '';
-  refresh();
+  changed();
 }
 
 /** Runs multigrasp on the selected scene with the selected model and draws what it finds. */
@@ -112,7 +111,7 @@ export async function predict() {
   const token = page.loadToken;
   const id = page.scene.id;
   page.predicting = true;
-  refresh();
+  changed();
   say(`Predicting grasps with ${model}…`);
   const started = performance.now();
   try {
@@ -134,7 +133,7 @@ export async function predict() {
     }
   } finally {
     page.predicting = false;
-    refresh();
+    changed();
   }
 }
 

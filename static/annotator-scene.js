@@ -3,8 +3,8 @@
  * `refresh`, which brings the toolbar, the save state and the title up to date; and loading a scene (labels,
  * images, ground-truth polling).
  *
- * It and annotator-proposals.js call each other, but only from functions run after start-up, never while the
- * modules load, so the import cycle is harmless.
+ * It imports annotator-proposals.js; that module asks for a refresh through `changed()` in annotator-state.js,
+ * where `refresh` is registered below, so the two do not import each other.
  */
 import { GraspRect } from './editor.js';
 import { api, loadImage } from './annotator-api.js';
@@ -12,7 +12,7 @@ import { $, say } from './annotator-dom.js';
 import { InfoPanel } from './annotator-panel.js';
 import { effectiveModel, showProposals, syncModels } from './annotator-proposals.js';
 import { Saver } from './annotator-saver.js';
-import { VIEWS, canvas, page, undoStack, views } from './annotator-state.js';
+import { VIEWS, canvas, page, undoStack, views, whenChanged } from './annotator-state.js';
 import { SceneTree } from './annotator-tree.js';
 
 /** While the ground truth is being computed, poll the scene this often. */
@@ -90,6 +90,8 @@ export function refresh() {
   const mark = saver.dirty || saver.conflict ? '● ' : '';
   document.title = `${mark}${page.scene ? `${page.scene.name} — ` : ''}grasplab annotator`;
 }
+
+whenChanged(refresh);
 
 /** Re-reads one scene's metadata (status, label count) into the tree after the server changed it. */
 async function refreshSceneMeta(id) {

@@ -30,3 +30,17 @@ export const page = {
   /** True while a multigrasp request is in flight (one at a time). */
   predicting: false,
 };
+
+/** What runs when the page state changed: `annotator-scene.js` registers its `refresh` here, so that the
+ * modules it imports can ask for a refresh without importing it back. */
+const onChange = [];
+
+/** Registers `f` to run on every `changed()`. */
+export function whenChanged(f) {
+  onChange.push(f);
+}
+
+/** Tells the page its state changed (buttons, save state, title follow). */
+export function changed() {
+  for (const f of onChange) f();
+}

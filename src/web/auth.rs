@@ -22,20 +22,9 @@ use axum::response::{IntoResponse, Response};
 use axum::{Json, Router};
 use serde::Deserialize;
 
+pub use super::wire::Scope;
 use super::wire::{Session, SignIn};
 use super::{AppError, AppState};
-
-/// What a credential may do; each scope includes the ones before it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Deserialize, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Scope {
-    /// /classify, /multigrasp, the model list.
-    Infer,
-    /// Also scenes and labels.
-    Annotate,
-    /// Also deleting scenes and reloading models.
-    Admin,
-}
 
 /// One configured API token.
 #[derive(Clone, Deserialize)]

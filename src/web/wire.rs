@@ -12,7 +12,6 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::auth::Scope;
 use crate::geometry::GraspPose;
 use crate::labels::{LabelClass, LabelJson};
 use crate::multigrasp::{Geometry, Method};
@@ -122,6 +121,18 @@ pub struct LabelInput {
 }
 
 // ---- Sessions -----------------------------------------------------------------------------
+
+/// What a credential may do; each scope includes the ones before it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Scope {
+    /// /classify, /multigrasp, the model list.
+    Infer,
+    /// Also scenes and labels.
+    Annotate,
+    /// Also deleting scenes and reloading models.
+    Admin,
+}
 
 /// Body of `POST /api/session`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
