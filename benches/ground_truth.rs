@@ -1,5 +1,8 @@
-//! The ground-truth processor on a 640×480 bin-like depth map at the default 99 angles
-//! (issue target: ≤ 100 ms on the 2-core development machine).
+//! The ground-truth processor at the default 99 angles:
+//! - `ground_truth_640x480_99_angles`: a 640×480 bin-like depth map in millimetres (target
+//!   ≤ 100 ms on the 2-core development machine);
+//! - `ground_truth_real_0.1mm`: the real RealSense frames of `tests/fixtures/arc-parallel-jaw`,
+//!   depth in 0.1 mm units, fx 619.87 (target ≤ 150 ms).
 //!
 //! Run: `cargo bench --bench ground_truth`.
 
@@ -66,6 +69,20 @@ fn bench(c: &mut Criterion) {
     g.sample_size(20);
     g.bench_function("mask", |b| b.iter(|| ground_truth::compute(&depth, &params, false).unwrap()));
     g.bench_function("mask_and_angles", |b| b.iter(|| ground_truth::compute(&depth, &params, true).unwrap()));
+    g.finish();
+
+    let mut g = c.benchmark_group("ground_truth_real_0.1mm");
+    g.sample_size(20);
+    let params = Params { fx: 619.87, ..Params::default() };
+    for name in ["input-0", "input-1"] {
+        let path = format!("{}/tests/fixtures/arc-parallel-jaw/{name}.depth.png", env!("CARGO_MANIFEST_DIR"));
+        let bytes = std::fs::read(&path).expect("the real frame is in the fixtures");
+        let depth = grasplab::imaging::decode_depth(&bytes, 0.0001, Default::default()).expect("a depth PNG");
+        g.bench_function(format!("{name}/mask"), |b| b.iter(|| ground_truth::compute(&depth, &params, false).unwrap()));
+        g.bench_function(format!("{name}/mask_and_angles"), |b| {
+            b.iter(|| ground_truth::compute(&depth, &params, true).unwrap())
+        });
+    }
     g.finish();
 }
 

@@ -268,38 +268,6 @@ impl DetectionQuality {
     }
 }
 
-/// Connected regions (8-neighbours) of a mask: a region index per pixel (`u32::MAX` outside)
-/// and the number of regions.
-pub fn regions(mask: &[bool], width: usize) -> (Vec<u32>, usize) {
-    let mut label = vec![u32::MAX; mask.len()];
-    let height = mask.len() / width.max(1);
-    let mut n = 0u32;
-    let mut stack = Vec::new();
-    for start in 0..mask.len() {
-        if !mask[start] || label[start] != u32::MAX {
-            continue;
-        }
-        label[start] = n;
-        stack.push(start);
-        while let Some(i) = stack.pop() {
-            let (x, y) = ((i % width) as i64, (i / width) as i64);
-            for (dx, dy) in [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)] {
-                let (qx, qy) = (x + dx, y + dy);
-                if qx < 0 || qy < 0 || qx >= width as i64 || qy >= height as i64 {
-                    continue;
-                }
-                let q = qy as usize * width + qx as usize;
-                if mask[q] && label[q] == u32::MAX {
-                    label[q] = n;
-                    stack.push(q);
-                }
-            }
-        }
-        n += 1;
-    }
-    (label, n as usize)
-}
-
 /// Scores grasps found on one scene against its noise-free depth and adds them to `q`.
 pub fn score_detection(
     q: &mut DetectionQuality,
@@ -308,7 +276,7 @@ pub fn score_detection(
     grasps: &[GraspPose],
 ) -> Result<(), ground_truth::GroundTruthError> {
     let exact = ground_truth::compute(clean, gt, false)?;
-    let (label, parts) = regions(&exact.mask, clean.width as usize);
+    let (label, parts) = ground_truth::regions(&exact.mask, clean.width as usize);
     let hits: Vec<Option<(u32, u32)>> = grasps
         .par_iter()
         .map(|g| ground_truth::positive_near(clean, gt, g.x, g.y, g.theta, GRASPABLE_WITHIN_PX, GRASPABLE_WITHIN_DEG))
@@ -422,13 +390,15 @@ pub fn format_detection(rows: &[DetectionQuality]) -> String {
     for r in rows {
         let _ = writeln!(
             out,
-            "| {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {:.0} |",
+            "| {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} ({} of {}) | {} | {:.0} |",
             r.name,
             r.precision_at(0),
             r.precision_at(1),
             r.precision_at(2),
             r.precision(),
             r.coverage(),
+            r.covered.0,
+            r.covered.1,
             r.returned,
             r.ms_per_scene
         );

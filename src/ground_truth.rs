@@ -23,6 +23,7 @@
 //! Rows are processed in parallel with rayon.
 
 use std::f64::consts::PI;
+use std::sync::OnceLock;
 
 use rayon::prelude::*;
 
@@ -392,7 +393,7 @@ impl Bucket {
 
 /// How far (pixels) plate sizes may differ within a bucket: small, so that few poses fall
 /// between its inner and outer footprints.
-const BUCKET_PX: f64 = 0.08;
+const BUCKET_PX: f64 = 1.0;
 /// The most units in one bucket.
 const BUCKET_UNITS: usize = 64;
 
@@ -553,6 +554,38 @@ pub fn check_pose(depth: &DepthImage, params: &Params, x: f64, y: f64, theta: f6
     PlateCheck { clear, holes: Some(if n == 0 { 0.0 } else { holes as f64 / n as f64 }) }
 }
 
+/// Connected regions (8-neighbours) of a mask: a region index per pixel (`u32::MAX` outside)
+/// and the number of regions. On the processor's mask, a region is one graspable part (SPEC §9).
+pub fn regions(mask: &[bool], width: usize) -> (Vec<u32>, usize) {
+    let mut label = vec![u32::MAX; mask.len()];
+    let height = mask.len() / width.max(1);
+    let mut n = 0u32;
+    let mut stack = Vec::new();
+    for start in 0..mask.len() {
+        if !mask[start] || label[start] != u32::MAX {
+            continue;
+        }
+        label[start] = n;
+        stack.push(start);
+        while let Some(i) = stack.pop() {
+            let (x, y) = ((i % width) as i64, (i / width) as i64);
+            for (dx, dy) in [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)] {
+                let (qx, qy) = (x + dx, y + dy);
+                if qx < 0 || qy < 0 || qx >= width as i64 || qy >= height as i64 {
+                    continue;
+                }
+                let q = qy as usize * width + qx as usize;
+                if mask[q] && label[q] == u32::MAX {
+                    label[q] = n;
+                    stack.push(q);
+                }
+            }
+        }
+        n += 1;
+    }
+    (label, n as usize)
+}
+
 /// The tolerance of "truly graspable" (SPEC §9): within 2 px and 10° of a positive pose. The
 /// quality measures use it, and so do the training poses classed by exact geometry.
 pub const GRASPABLE_WITHIN_PX: f64 = 2.0;
@@ -685,8 +718,10 @@ pub fn compute(depth: &DepthImage, params: &Params, with_angles: bool) -> Result
             })
         })
         .collect();
-    // A unit's exact footprints: built now for single-unit buckets, on demand for the others.
-    let exact: Vec<std::sync::OnceLock<Footprints>> = units.iter().map(|_| std::sync::OnceLock::new()).collect();
+    // A unit's exact footprints: all angles built now for single-unit buckets; in the others,
+    // one angle at a time, on demand (few poses need them).
+    let exact: Vec<OnceLock<Footprints>> = units.iter().map(|_| OnceLock::new()).collect();
+    let lazy: Vec<OnceLock<Vec<OnceLock<Footprints>>>> = units.iter().map(|_| OnceLock::new()).collect();
     let mut index = vec![u32::MAX; 65536];
     let mut bucket_of = vec![u32::MAX; 65536];
     for (k, b) in buckets.iter().enumerate() {
@@ -702,6 +737,12 @@ pub fn compute(depth: &DepthImage, params: &Params, with_angles: bool) -> Result
     let exact_of = |u: u16| -> &Footprints {
         let i = index[u as usize] as usize;
         exact[i].get_or_init(|| Footprints::build(params, &trig, u as f64 * scale))
+    };
+    // One angle's exact footprint of unit `u` (its `per_angle[0]`).
+    let exact_angle = |u: u16, j: usize| -> &Footprints {
+        let i = index[u as usize] as usize;
+        let angles = lazy[i].get_or_init(|| (0..trig.len()).map(|_| OnceLock::new()).collect());
+        angles[j].get_or_init(|| Footprints::build(params, &trig[j..=j], u as f64 * scale))
     };
 
     // The longest span any footprint can have: the widest plates are the outer ones of the
@@ -755,8 +796,8 @@ pub fn compute(depth: &DepthImage, params: &Params, with_angles: bool) -> Result
                         } else if fits(&outer.per_angle[j], &outer.spans, xi, yi, t) {
                             true
                         } else {
-                            let fp = exact_of(u);
-                            fits(&fp.per_angle[j], &fp.spans, xi, yi, t)
+                            let fp = exact_angle(u, j);
+                            fits(&fp.per_angle[0], &fp.spans, xi, yi, t)
                         }
                     }
                     None => {

@@ -149,14 +149,17 @@ fn detectors() -> Vec<(String, Detector)> {
         ("ground truth on sensor depth (baseline)".into(), Detector::GroundTruthOnSensor),
         ("thesis (SPEC §8, threshold 0.5)".into(), Detector::Multigrasp(thesis)),
         (
+            "exact (default): rank network × robustness, holes unknown".into(),
+            Detector::Multigrasp(exact(Ranking::Product, Holes::Unknown)),
+        ),
+        ("exact, rank network, holes unknown".into(), Detector::Multigrasp(exact(Ranking::Network, Holes::Unknown))),
+        (
+            "exact, rank robustness, holes unknown".into(),
+            Detector::Multigrasp(exact(Ranking::Geometry, Holes::Unknown)),
+        ),
+        (
             "exact, rank network × robustness, holes free".into(),
             Detector::Multigrasp(exact(Ranking::Product, Holes::Free)),
-        ),
-        ("exact, rank network, holes free".into(), Detector::Multigrasp(exact(Ranking::Network, Holes::Free))),
-        ("exact, rank robustness, holes free".into(), Detector::Multigrasp(exact(Ranking::Geometry, Holes::Free))),
-        (
-            "exact, rank network × robustness, holes unknown".into(),
-            Detector::Multigrasp(exact(Ranking::Product, Holes::Unknown)),
         ),
     ]
 }

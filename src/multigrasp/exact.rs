@@ -6,10 +6,12 @@
 //!    [`ROBUST_RADIUS_PX`] are positive at an angle within [`ROBUST_DEG`] (the position and
 //!    angle errors a robot and the sensor make), then how many of its own angles nearby are.
 //!    Each pixel keeps its most robust angle.
-//! 3. The most robust poses are taken greedily with non-maximum suppression, a few times
-//!    `top_k` of them, and the network scores each on a patch sized and centred on it — the
+//! 3. Poses are taken in rounds over the graspable parts (connected regions of the mask): each
+//!    round the most robust pose left of every part, with non-maximum suppression, until a few
+//!    times `top_k` are taken. The network scores each on a patch sized and centred on it — the
 //!    score `/classify` gives (SPEC §9).
-//! 4. They are ranked ([`Ranking`]); `mod.rs` suppresses, truncates and explains.
+//! 4. They are ranked round by round ([`Ranking`] within a round), so the best grasps come from
+//!    different parts; `mod.rs` suppresses, truncates and explains.
 
 use serde::Serialize;
 
@@ -48,11 +50,12 @@ pub(super) struct Exact {
     pub patches: usize,
 }
 
-/// One candidate pose and its robustness in [0, 1].
+/// One candidate pose, its robustness in [0, 1], and the round it was taken in.
 #[derive(Debug, Clone, Copy)]
 struct Candidate {
     pose: GraspPose,
     robustness: f64,
+    round: usize,
 }
 
 /// Runs the method (module docs).
@@ -72,11 +75,13 @@ pub(super) fn run(
         .iter()
         .zip(&scores)
         .map(|(c, &score)| {
-            let rank = match opts.ranking {
+            let within = match opts.ranking {
                 Ranking::Product => score as f64 * c.robustness,
                 Ranking::Network => score as f64,
                 Ranking::Geometry => c.robustness,
             };
+            // Within a round by the ranking (in [0, 1]), rounds in order.
+            let rank = within - c.round as f64;
             Found { pose: c.pose, score, rank }
         })
         .collect();
@@ -149,21 +154,47 @@ fn candidates(truth: &GroundTruth, shot: &Shot, opts: &Options, limit: usize) ->
     }
     // Most robust first; ties to the nearer surface (the top of a pile), then raster order.
     best.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+    // Each part's poses, best first; parts in the order of their best pose.
+    let (label, parts) = ground_truth::regions(&truth.mask, w as usize);
+    let mut by_part: Vec<Vec<(f64, usize, u32)>> = vec![Vec::new(); parts];
+    let mut order: Vec<usize> = Vec::new();
+    for (r, _, i, j) in best {
+        let part = label[i] as usize;
+        if by_part[part].is_empty() {
+            order.push(part);
+        }
+        by_part[part].push((r, i, j));
+    }
     let nms_deg = opts.nms_deg.unwrap_or(DEFAULT_NMS_DEG);
     let mut kept: Vec<(Candidate, f64)> = Vec::new();
-    for (r, _, i, j) in best {
-        if kept.len() >= limit {
+    let mut next = vec![0usize; parts];
+    let mut round = 0;
+    while kept.len() < limit {
+        let mut took = false;
+        for &part in &order {
+            // The part's most robust pose that no kept pose suppresses.
+            while let Some(&(r, i, j)) = by_part[part].get(next[part]) {
+                next[part] += 1;
+                let pose = GraspPose::new((i as i64 % w) as f64, (i as i64 / w) as f64, truth.angles[j as usize]);
+                let close = kept.iter().any(|(c, radius)| {
+                    (c.pose.x - pose.x).hypot(c.pose.y - pose.y) < *radius
+                        && angle_diff(c.pose.theta, pose.theta).to_degrees() <= nms_deg
+                });
+                if !close {
+                    let radius = opts.nms_px.unwrap_or_else(|| plate_px(shot, pose.x, pose.y));
+                    kept.push((Candidate { pose, robustness: r, round }, radius));
+                    took = true;
+                    break;
+                }
+            }
+            if kept.len() >= limit {
+                break;
+            }
+        }
+        if !took {
             break;
         }
-        let pose = GraspPose::new((i as i64 % w) as f64, (i as i64 / w) as f64, truth.angles[j as usize]);
-        let close = kept.iter().any(|(c, radius)| {
-            (c.pose.x - pose.x).hypot(c.pose.y - pose.y) < *radius
-                && angle_diff(c.pose.theta, pose.theta).to_degrees() <= nms_deg
-        });
-        if !close {
-            let radius = opts.nms_px.unwrap_or_else(|| plate_px(shot, pose.x, pose.y));
-            kept.push((Candidate { pose, robustness: r }, radius));
-        }
+        round += 1;
     }
     kept.into_iter().map(|(c, _)| c).collect()
 }

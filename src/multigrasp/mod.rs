@@ -57,8 +57,14 @@ pub const DEFAULT_TOP_K: usize = 20;
 /// than this, in degrees.
 pub const DEFAULT_NMS_DEG: f64 = 30.0;
 
+/// The hole policy of detection unless told otherwise: a plate pixel without a reading blocks
+/// the plate. Chosen by measurement (README, "Grasp detection"): on the real frame `input-0`
+/// counting holes as free space put 7 of the 10 best grasps off the objects, onto plates over
+/// dropouts, while on synthetic scenes both policies keep P@10 at 1.00.
+pub const DEFAULT_HOLES: Holes = Holes::Unknown;
+
 /// What a detection request asks for. `None` takes the method's default.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Options {
     /// The method.
     pub method: Method,
@@ -74,12 +80,29 @@ pub struct Options {
     pub nms_px: Option<f64>,
     /// Angles further apart than this (degrees) are not suppressed.
     pub nms_deg: Option<f64>,
-    /// What a missing depth reading under a plate counts as on the sensor depth.
+    /// What a missing depth reading under a plate counts as on the sensor depth
+    /// ([`DEFAULT_HOLES`]).
     pub holes: Holes,
     /// The principal point `(cx, cy)` in pixels; default the image centre.
     pub principal_point: Option<(f64, f64)>,
     /// How the exact method ranks its candidates.
     pub ranking: Ranking,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Self {
+            method: Method::default(),
+            params: Params::default(),
+            min_score: None,
+            top_k: None,
+            nms_px: None,
+            nms_deg: None,
+            holes: DEFAULT_HOLES,
+            principal_point: None,
+            ranking: Ranking::default(),
+        }
+    }
 }
 
 /// A detection option out of range.
