@@ -320,21 +320,17 @@ pub fn ground_truth_on_sensor(
     for i in (1..poses.len()).rev() {
         poses.swap(i, rng.below(i + 1));
     }
-    let mut kept: Vec<(GraspPose, f64)> = Vec::new();
+    let mut nms = multigrasp::Suppressor::new(multigrasp::DEFAULT_NMS_DEG);
+    let mut kept = Vec::new();
     for p in poses {
         if kept.len() == top_k {
             break;
         }
-        let close = kept.iter().any(|(k, r)| {
-            (k.x - p.x).hypot(k.y - p.y) < *r
-                && angle_diff(k.theta, p.theta).to_degrees() <= multigrasp::DEFAULT_NMS_DEG
-        });
-        if !close {
-            let z = crate::patch::center_depth(shot.depth, p.x, p.y).unwrap_or(1.0);
-            kept.push((p, shot.fx * shot.gripper.plate_distance / z));
+        if nms.admit(p, multigrasp::plate_px(shot, p.x, p.y)) {
+            kept.push(p);
         }
     }
-    Ok(kept.into_iter().map(|(p, _)| p).collect())
+    Ok(kept)
 }
 
 /// Detection quality on the scenes of `store` that have a noise-free depth, for each detector

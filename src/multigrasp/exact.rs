@@ -15,9 +15,9 @@
 
 use serde::Serialize;
 
-use super::{DEFAULT_NMS_DEG, DetectError, Found, Options, plate_px};
+use super::{DEFAULT_NMS_DEG, DetectError, Found, Options, Suppressor, plate_px};
 use crate::classifier::Model;
-use crate::geometry::{GraspPose, angle_diff};
+use crate::geometry::GraspPose;
 use crate::ground_truth::{self, GroundTruth};
 use crate::patch::Shot;
 use crate::scoring;
@@ -165,8 +165,8 @@ fn candidates(truth: &GroundTruth, shot: &Shot, opts: &Options, limit: usize) ->
         }
         by_part[part].push((r, i, j));
     }
-    let nms_deg = opts.nms_deg.unwrap_or(DEFAULT_NMS_DEG);
-    let mut kept: Vec<(Candidate, f64)> = Vec::new();
+    let mut nms = Suppressor::new(opts.nms_deg.unwrap_or(DEFAULT_NMS_DEG));
+    let mut kept: Vec<Candidate> = Vec::new();
     let mut next = vec![0usize; parts];
     let mut round = 0;
     while kept.len() < limit {
@@ -176,13 +176,8 @@ fn candidates(truth: &GroundTruth, shot: &Shot, opts: &Options, limit: usize) ->
             while let Some(&(r, i, j)) = by_part[part].get(next[part]) {
                 next[part] += 1;
                 let pose = GraspPose::new((i as i64 % w) as f64, (i as i64 / w) as f64, truth.angles[j as usize]);
-                let close = kept.iter().any(|(c, radius)| {
-                    (c.pose.x - pose.x).hypot(c.pose.y - pose.y) < *radius
-                        && angle_diff(c.pose.theta, pose.theta).to_degrees() <= nms_deg
-                });
-                if !close {
-                    let radius = opts.nms_px.unwrap_or_else(|| plate_px(shot, pose.x, pose.y));
-                    kept.push((Candidate { pose, robustness: r, round }, radius));
+                if nms.admit(pose, opts.nms_px.unwrap_or_else(|| plate_px(shot, pose.x, pose.y))) {
+                    kept.push(Candidate { pose, robustness: r, round });
                     took = true;
                     break;
                 }
@@ -196,7 +191,7 @@ fn candidates(truth: &GroundTruth, shot: &Shot, opts: &Options, limit: usize) ->
         }
         round += 1;
     }
-    kept.into_iter().map(|(c, _)| c).collect()
+    kept
 }
 
 #[cfg(test)]

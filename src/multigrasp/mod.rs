@@ -272,26 +272,45 @@ pub fn run(model: &Model, shot: &Shot, opts: &Options) -> Result<Outcome, Detect
 }
 
 /// The plate distance in pixels at the depth under `(x, y)`: the default NMS radius.
-fn plate_px(shot: &Shot, x: f64, y: f64) -> f64 {
+pub fn plate_px(shot: &Shot, x: f64, y: f64) -> f64 {
     center_depth(shot.depth, x, y).map_or(0.0, |z| shot.fx * shot.gripper.plate_distance / z)
 }
 
-/// Greedy non-maximum suppression over poses sorted best first: a pose is dropped when a kept
-/// one lies within the radius (`nms_px`, or the plate distance in pixels at the kept pose's
-/// depth) and their angles differ by at most `nms_deg`.
-fn suppress(sorted: Vec<Found>, shot: &Shot, nms_px: Option<f64>, nms_deg: f64) -> Vec<Found> {
-    let mut kept: Vec<(Found, f64)> = Vec::new();
-    for f in sorted {
-        let close = kept.iter().any(|(k, radius)| {
-            let d = (k.pose.x - f.pose.x).hypot(k.pose.y - f.pose.y);
-            d < *radius && angle_diff(k.pose.theta, f.pose.theta).to_degrees() <= nms_deg
+/// Greedy non-maximum suppression: poses offered best first are kept unless a kept one lies
+/// within its radius and their angles differ by at most `nms_deg`.
+#[derive(Debug, Clone, Default)]
+pub struct Suppressor {
+    kept: Vec<(GraspPose, f64)>,
+    nms_deg: f64,
+}
+
+impl Suppressor {
+    /// Keeps poses unless within a kept one's radius and `nms_deg` degrees of it.
+    pub fn new(nms_deg: f64) -> Self {
+        Self { kept: Vec::new(), nms_deg }
+    }
+
+    /// Keeps `pose` with suppression radius `radius` (pixels) unless a kept pose suppresses it;
+    /// says whether it was kept.
+    pub fn admit(&mut self, pose: GraspPose, radius: f64) -> bool {
+        let close = self.kept.iter().any(|(k, r)| {
+            (k.x - pose.x).hypot(k.y - pose.y) < *r && angle_diff(k.theta, pose.theta).to_degrees() <= self.nms_deg
         });
         if !close {
-            let radius = nms_px.unwrap_or_else(|| plate_px(shot, f.pose.x, f.pose.y));
-            kept.push((f, radius));
+            self.kept.push((pose, radius));
         }
+        !close
     }
-    kept.into_iter().map(|(f, _)| f).collect()
+}
+
+/// [`Suppressor`] over poses sorted best first, each radius `nms_px` or the plate distance in
+/// pixels at the pose's depth.
+fn suppress(sorted: Vec<Found>, shot: &Shot, nms_px: Option<f64>, nms_deg: f64) -> Vec<Found> {
+    let mut nms = Suppressor::new(nms_deg);
+    sorted
+        .into_iter()
+        .filter(|f| nms.admit(f.pose, nms_px.unwrap_or_else(|| plate_px(shot, f.pose.x, f.pose.y))))
+        .collect()
 }
 
 /// A pose with everything a robot needs to trust and execute it.
