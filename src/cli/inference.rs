@@ -5,9 +5,8 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::{Args, ValueEnum};
-use grasplab::ground_truth::Holes;
 use grasplab::imaging;
-use grasplab::multigrasp::{self, DEFAULT_NMS_DEG, DEFAULT_TOP_K, Method, Options, Params};
+use grasplab::multigrasp::{self, DEFAULT_NMS_DEG, DEFAULT_TOP_K, HolePolicy, Method, Options, Params};
 use grasplab::patch::INPUT_SIZE;
 use grasplab::web::wire::{self, Scores, Timings};
 
@@ -44,15 +43,6 @@ enum MethodArg {
     Thesis,
 }
 
-/// `--holes`.
-#[derive(Clone, Copy, ValueEnum)]
-enum HolesArg {
-    /// A plate pixel without a reading is free space (SPEC §3).
-    Free,
-    /// A plate pixel without a reading blocks the plate.
-    Unknown,
-}
-
 /// Flags of `grasplab multigrasp`.
 #[derive(Args)]
 pub struct MultigraspArgs {
@@ -70,9 +60,10 @@ pub struct MultigraspArgs {
     /// Grasps further apart in angle than this are not suppressed.
     #[arg(long, help = format!("Grasps further apart in angle than this (degrees) are not suppressed [{DEFAULT_NMS_DEG}]"))]
     nms_deg: Option<f64>,
-    /// What a plate pixel without a depth reading counts as.
-    #[arg(long, value_enum)]
-    holes: Option<HolesArg>,
+    /// What a plate pixel without a depth reading counts as: `free`, `unknown`, or the largest
+    /// share of a plate's pixels that may lack a reading (default 0.3).
+    #[arg(long, value_parser = parse_holes)]
+    holes: Option<HolePolicy>,
     /// Principal point x in pixels (default: the image centre).
     #[arg(long)]
     cx: Option<f64>,
@@ -103,6 +94,11 @@ pub struct MultigraspArgs {
     save_patches: Option<PathBuf>,
 }
 
+/// `--holes` as the library reads it.
+fn parse_holes(v: &str) -> Result<HolePolicy, String> {
+    HolePolicy::from_name(v).ok_or_else(|| format!("{v:?} is not free, unknown or a share from 0 to 1"))
+}
+
 impl MultigraspArgs {
     /// The detection options, checked against an image of `width`×`height`.
     fn options(&self, width: u32, height: u32) -> Result<Options, CliError> {
@@ -118,11 +114,7 @@ impl MultigraspArgs {
             MethodArg::Exact => Method::Exact,
             MethodArg::Thesis => Method::Thesis,
         };
-        let holes = match self.holes {
-            None => Options::default().holes,
-            Some(HolesArg::Free) => Holes::Free,
-            Some(HolesArg::Unknown) => Holes::Unknown,
-        };
+        let holes = self.holes.unwrap_or(Options::default().holes);
         let centre = ((width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0);
         let principal_point = (self.cx.is_some() || self.cy.is_some())
             .then(|| (self.cx.unwrap_or(centre.0), self.cy.unwrap_or(centre.1)));

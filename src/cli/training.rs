@@ -9,9 +9,8 @@ use grasplab::dataset::{self, Options};
 use grasplab::evaluate::{self, Detector};
 use grasplab::geometry::GraspPose;
 use grasplab::gripper::Gripper;
-use grasplab::ground_truth::Holes;
 use grasplab::imaging::{self, Limits};
-use grasplab::multigrasp::{self, Method, Ranking};
+use grasplab::multigrasp::{self, HolePolicy, Method, Ranking};
 use grasplab::patch::Shot;
 
 use super::args::{CameraArgs, DataArgs, ModelsArgs};
@@ -143,24 +142,21 @@ pub struct EvalArgs {
 /// The detectors `eval` compares: the baseline, the thesis's method, and the exact method's
 /// rankings and hole policies.
 fn detectors() -> Vec<(String, Detector)> {
-    let exact = |ranking: Ranking, holes: Holes| multigrasp::Options { ranking, holes, ..Default::default() };
+    let exact = |ranking: Ranking, holes: HolePolicy| multigrasp::Options { ranking, holes, ..Default::default() };
     let thesis = multigrasp::Options { method: Method::Thesis, ..Default::default() };
+    let default = multigrasp::DEFAULT_HOLES;
     vec![
         ("ground truth on sensor depth (baseline)".into(), Detector::GroundTruthOnSensor),
         ("thesis (SPEC §8, threshold 0.5)".into(), Detector::Multigrasp(thesis)),
         (
-            "exact (default): rank network × robustness, holes unknown".into(),
-            Detector::Multigrasp(exact(Ranking::Product, Holes::Unknown)),
+            "exact (default): rank network × robustness, holes share ≤ 0.3".into(),
+            Detector::Multigrasp(exact(Ranking::Product, default)),
         ),
-        ("exact, rank network, holes unknown".into(), Detector::Multigrasp(exact(Ranking::Network, Holes::Unknown))),
-        (
-            "exact, rank robustness, holes unknown".into(),
-            Detector::Multigrasp(exact(Ranking::Geometry, Holes::Unknown)),
-        ),
-        (
-            "exact, rank network × robustness, holes free".into(),
-            Detector::Multigrasp(exact(Ranking::Product, Holes::Free)),
-        ),
+        ("exact, rank network, holes share ≤ 0.3".into(), Detector::Multigrasp(exact(Ranking::Network, default))),
+        ("exact, rank robustness, holes share ≤ 0.3".into(), Detector::Multigrasp(exact(Ranking::Geometry, default))),
+        ("exact, holes free".into(), Detector::Multigrasp(exact(Ranking::Product, HolePolicy::Free))),
+        ("exact, holes unknown".into(), Detector::Multigrasp(exact(Ranking::Product, HolePolicy::Unknown))),
+        ("exact, holes share ≤ 0.15".into(), Detector::Multigrasp(exact(Ranking::Product, HolePolicy::Share(0.15)))),
     ]
 }
 

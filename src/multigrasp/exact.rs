@@ -2,6 +2,8 @@
 //!
 //! 1. The processor (SPEC §3, with the request's hole policy) marks every positive pose of
 //!    every pixel on the sensor depth: a grasp that cannot collide with what the camera sees.
+//!    Under a bounded hole share, poses whose plates lack more readings than that are skipped
+//!    where they would be taken (step 3).
 //! 2. Each positive pose gets a robustness: how many of the pixels within
 //!    [`ROBUST_RADIUS_PX`] are positive at an angle within [`ROBUST_DEG`] (the position and
 //!    angle errors a robot and the sensor make), then how many of its own angles nearby are.
@@ -15,7 +17,7 @@
 
 use serde::Serialize;
 
-use super::{DEFAULT_NMS_DEG, DetectError, Found, Options, Suppressor, plate_px};
+use super::{DEFAULT_NMS_DEG, DetectError, Found, HolePolicy, Options, Suppressor, plate_px};
 use crate::classifier::Model;
 use crate::geometry::GraspPose;
 use crate::ground_truth::{self, GroundTruth};
@@ -68,7 +70,7 @@ pub(super) fn run(
 ) -> Result<Exact, DetectError> {
     let truth = ground_truth::compute(shot.depth, gt, true)?;
     let limit = top_k.saturating_mul(CANDIDATES_PER_GRASP);
-    let candidates = candidates(&truth, shot, opts, limit);
+    let candidates = candidates(&truth, shot, gt, opts, limit);
     let poses: Vec<GraspPose> = candidates.iter().map(|c| c.pose).collect();
     let scores = scoring::classify(model, shot, &poses)?;
     let found = candidates
@@ -112,7 +114,13 @@ fn dilate(b: u128, k: i64, n: u32) -> u128 {
 
 /// The most robust positive pose of each graspable pixel, then the best of them with
 /// non-maximum suppression, at most `limit`.
-fn candidates(truth: &GroundTruth, shot: &Shot, opts: &Options, limit: usize) -> Vec<Candidate> {
+fn candidates(
+    truth: &GroundTruth,
+    shot: &Shot,
+    gt: &ground_truth::Params,
+    opts: &Options,
+    limit: usize,
+) -> Vec<Candidate> {
     let (w, h) = (truth.width as i64, truth.height as i64);
     let n = truth.angles.len().min(128) as u32;
     if n == 0 || limit == 0 {
@@ -176,6 +184,13 @@ fn candidates(truth: &GroundTruth, shot: &Shot, opts: &Options, limit: usize) ->
             while let Some(&(r, i, j)) = by_part[part].get(next[part]) {
                 next[part] += 1;
                 let pose = GraspPose::new((i as i64 % w) as f64, (i as i64 / w) as f64, truth.angles[j as usize]);
+                // A bounded hole share is checked on the poses about to be taken only.
+                if let HolePolicy::Share(_) = opts.holes {
+                    let holes = ground_truth::check_pose(shot.depth, gt, pose.x, pose.y, pose.theta).holes;
+                    if !opts.holes.allows(holes) {
+                        continue;
+                    }
+                }
                 if nms.admit(pose, opts.nms_px.unwrap_or_else(|| plate_px(shot, pose.x, pose.y))) {
                     kept.push(Candidate { pose, robustness: r, round });
                     took = true;

@@ -22,6 +22,45 @@ pub use thesis::{ANGLES, GRID_POSITIONS, MAX_STEP_PX, ParamError, Params, crops,
 use crate::classifier::Model;
 use crate::geometry::{GraspPose, angle_diff};
 use crate::ground_truth::{self, GroundTruthError, Holes, PlateCheck};
+
+/// What detection does with plate pixels that have no depth reading (SPEC §9).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum HolePolicy {
+    /// Free space, as SPEC §3 has it for labels.
+    Free,
+    /// Blocking: a plate pixel without a reading blocks the plate.
+    Unknown,
+    /// Free, but a pose whose plates have more than this share (0 to 1) of their pixels without
+    /// a reading is not proposed and not clear.
+    Share(f64),
+}
+
+impl HolePolicy {
+    /// The policy of a request's `holes` value: `free`, `unknown`, or a share from 0 to 1.
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "free" => Some(Self::Free),
+            "unknown" => Some(Self::Unknown),
+            share => share.parse::<f64>().ok().filter(|v| (0.0..=1.0).contains(v)).map(Self::Share),
+        }
+    }
+
+    /// What the exact processor counts a missing reading as under this policy.
+    fn processor(self) -> Holes {
+        match self {
+            Self::Unknown => Holes::Unknown,
+            Self::Free | Self::Share(_) => Holes::Free,
+        }
+    }
+
+    /// Whether a pose with this share of plate pixels without a reading may be proposed.
+    fn allows(self, holes: Option<f64>) -> bool {
+        match self {
+            Self::Share(max) => holes.is_some_and(|h| h <= max),
+            Self::Free | Self::Unknown => true,
+        }
+    }
+}
 use crate::imaging::{DrawnGrasp, draw_grasps};
 use crate::patch::{Shot, center_depth};
 use crate::scoring::ScoringError;
@@ -57,11 +96,12 @@ pub const DEFAULT_TOP_K: usize = 20;
 /// than this, in degrees.
 pub const DEFAULT_NMS_DEG: f64 = 30.0;
 
-/// The hole policy of detection unless told otherwise: a plate pixel without a reading blocks
-/// the plate. Chosen by measurement (README, "Grasp detection"): on the real frame `input-0`
+/// The hole policy of detection unless told otherwise: at most 30 % of a plate's pixels without a
+/// reading. Chosen by measurement (README, "Grasp detection"): on the real frame `input-0`
 /// counting holes as free space put 7 of the 10 best grasps off the objects, onto plates over
-/// dropouts, while on synthetic scenes both policies keep P@10 at 1.00.
-pub const DEFAULT_HOLES: Holes = Holes::Unknown;
+/// dropouts, and counting them as blocking cost a quarter of the parts covered on synthetic
+/// scenes; a bounded share keeps both (9 of 10 on objects, coverage 0.60).
+pub const DEFAULT_HOLES: HolePolicy = HolePolicy::Share(0.3);
 
 /// What a detection request asks for. `None` takes the method's default.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -82,7 +122,7 @@ pub struct Options {
     pub nms_deg: Option<f64>,
     /// What a missing depth reading under a plate counts as on the sensor depth
     /// ([`DEFAULT_HOLES`]).
-    pub holes: Holes,
+    pub holes: HolePolicy,
     /// The principal point `(cx, cy)` in pixels; default the image centre.
     pub principal_point: Option<(f64, f64)>,
     /// How the exact method ranks its candidates.
@@ -239,7 +279,7 @@ pub fn run(model: &Model, shot: &Shot, opts: &Options) -> Result<Outcome, Detect
     let gt = ground_truth::Params {
         gripper: shot.gripper,
         fx: shot.fx,
-        holes: opts.holes,
+        holes: opts.holes.processor(),
         ..ground_truth::Params::default()
     };
     let (found, patches, poses_evaluated, top_k, nms) = match opts.method {
@@ -257,17 +297,18 @@ pub fn run(model: &Model, shot: &Shot, opts: &Options) -> Result<Outcome, Detect
         }
     };
     let mut found: Vec<Found> = found;
-    if let Some(min) = opts.min_score {
-        found.retain(|f| f.score >= min);
-    }
     found.sort_by(|a, b| b.rank.total_cmp(&a.rank));
     if nms.is_some() {
         found = suppress(found, shot, opts.nms_px, opts.nms_deg.unwrap_or(DEFAULT_NMS_DEG));
     }
+    // After suppression, so that a bound only ever removes grasps from the unbounded answer.
+    if let Some(min) = opts.min_score {
+        found.retain(|f| f.score >= min);
+    }
     if let Some(k) = top_k {
         found.truncate(k);
     }
-    let grasps = found.iter().map(|f| explain(shot, &gt, opts.principal_point, f.pose, f.score)).collect();
+    let grasps = found.iter().map(|f| explain(shot, &gt, opts, f.pose, f.score)).collect();
     Ok(Outcome { method: opts.method, grasps, patches, poses_evaluated })
 }
 
@@ -314,13 +355,15 @@ fn suppress(sorted: Vec<Found>, shot: &Shot, nms_px: Option<f64>, nms_deg: f64) 
 }
 
 /// A pose with everything a robot needs to trust and execute it.
-fn explain(shot: &Shot, gt: &ground_truth::Params, pp: Option<(f64, f64)>, pose: GraspPose, score: f32) -> Grasp {
+fn explain(shot: &Shot, gt: &ground_truth::Params, opts: &Options, pose: GraspPose, score: f32) -> Grasp {
     let depth_m = center_depth(shot.depth, pose.x, pose.y).unwrap_or(0.0);
     let width_m = shot.gripper.plate_distance;
     let width_px = if depth_m > 0.0 { shot.fx * width_m / depth_m } else { 0.0 };
-    let (cx, cy) = pp.unwrap_or_else(|| image_centre(shot));
+    let (cx, cy) = opts.principal_point.unwrap_or_else(|| image_centre(shot));
     let position_m = [(pose.x - cx) * depth_m / shot.fx, (pose.y - cy) * depth_m / shot.fx, depth_m];
-    let geometry = ground_truth::check_pose(shot.depth, gt, pose.x, pose.y, pose.theta).into();
+    let mut check = ground_truth::check_pose(shot.depth, gt, pose.x, pose.y, pose.theta);
+    check.clear &= opts.holes.allows(check.holes);
+    let geometry = check.into();
     Grasp {
         x: pose.x,
         y: pose.y,

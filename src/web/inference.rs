@@ -20,9 +20,8 @@ use super::{AppError, AppState};
 use crate::camera::{DEFAULT_DEPTH_SCALE, DEFAULT_FX};
 use crate::classifier::{self, DEFAULT_MODEL, Model};
 use crate::gripper::Gripper;
-use crate::ground_truth::Holes;
 use crate::imaging::{self, DepthImage, IrImage, Limits};
-use crate::multigrasp::{self, Method, Options, Params};
+use crate::multigrasp::{self, HolePolicy, Method, Options, Params};
 use crate::patch::Shot;
 
 /// The fields of an inference request, as sent: the images, the poses (classify) and the
@@ -113,8 +112,9 @@ fn options(d: &SceneMultigrasp, width: u32, height: u32) -> Result<Options, AppE
     };
     let holes = match d.holes.as_deref() {
         None => Options::default().holes,
-        Some(name) => Holes::from_name(name)
-            .ok_or_else(|| AppError::invalid("holes", format!("holes must be free or unknown, got {name:?}")))?,
+        Some(name) => HolePolicy::from_name(name).ok_or_else(|| {
+            AppError::invalid("holes", format!("holes must be free, unknown or a share from 0 to 1, got {name:?}"))
+        })?,
     };
     let top_k = match d.top_k {
         Some(k) if k.fract() != 0.0 || !(1.0..=multigrasp::MAX_TOP_K as f64).contains(&k) => {

@@ -204,7 +204,12 @@ async fn multigrasp_answers_json_and_png() {
     let r = server.json("POST", &format!("/api/scenes/{id}/multigrasp"), &json!({"threshold": 0.5})).await;
     let strict = r.json()["grasps"].as_array().unwrap().clone();
     assert!(strict.iter().all(|g| g["score"].as_f64().unwrap() >= 0.5));
-    assert_eq!(strict.len(), want.grasps.iter().filter(|g| g.score >= 0.5).count());
+    // Every grasp of the default answer that reaches 0.5 is kept (the bound applies after
+    // suppression); grasps beyond the default's 20 may fill the places of those it drops.
+    for w in want.grasps.iter().filter(|g| g.score >= 0.5) {
+        assert!(strict.iter().any(|g| g["x"].as_f64() == Some(w.x) && g["y"].as_f64() == Some(w.y)), "{w:?}");
+    }
+    assert!(strict.len() <= 20);
 }
 
 #[tokio::test]
@@ -250,6 +255,16 @@ async fn bad_inference_input_names_the_field() {
         (("stride", b"0".to_vec()), "stride"),
         (("padding", b"2.5".to_vec()), "padding"),
         (("reevaluate", b"maybe".to_vec()), "reevaluate"),
+        (("method", b"dense".to_vec()), "method"),
+        (("top_k", b"0".to_vec()), "top_k"),
+        (("top_k", b"1001".to_vec()), "top_k"),
+        (("top_k", b"2.5".to_vec()), "top_k"),
+        (("nms_px", b"-1".to_vec()), "nms_px"),
+        (("nms_deg", b"inf".to_vec()), "nms_deg"),
+        (("holes", b"sometimes".to_vec()), "holes"),
+        (("holes", b"1.5".to_vec()), "holes"),
+        (("cx", b"160".to_vec()), "cx"),
+        (("cy", b"-0.5".to_vec()), "cy"),
     ] {
         let p = post(&server, "/multigrasp", &with(&[extra], &[])).await.problem(422);
         assert_eq!(p["field"], field, "{p}");

@@ -7,9 +7,9 @@ use grasplab::classifier::Model;
 use grasplab::evaluate::{DetectionQuality, score_detection};
 use grasplab::geometry::{GraspPose, angle_diff};
 use grasplab::gripper::Gripper;
-use grasplab::ground_truth::{self, Holes};
+use grasplab::ground_truth;
 use grasplab::imaging::DepthImage;
-use grasplab::multigrasp::{self, GeometryStatus, Method, Options};
+use grasplab::multigrasp::{self, GeometryStatus, HolePolicy, Method, Options};
 use grasplab::patch::Shot;
 
 use crate::scenes::{fill, flat};
@@ -120,19 +120,21 @@ fn the_hole_policy_keeps_plates_off_a_part_that_dropped_out() {
     fill(&mut sensor, 46, 10, 62, 70, 0.0);
     let m = depth_model();
     let gt = ground_truth::Params { fx: FX, ..Default::default() };
-    let measure = |holes: Holes| {
+    let measure = |holes: HolePolicy| {
         let out = multigrasp::run(&m, &shot(&sensor), &Options { holes, ..Options::default() }).unwrap();
         let mut q = DetectionQuality::default();
         score_detection(&mut q, &clean, &gt, &poses(&out)).unwrap();
         (q, out)
     };
-    let (free, free_out) = measure(Holes::Free);
+    let (free, free_out) = measure(HolePolicy::Free);
     assert!(free_out.grasps.iter().any(|g| g.x < 50.0), "holes as free space: bar A looks graspable");
     assert!(free.correct < free.returned, "and those grasps collide with the block");
-    let (unknown, unknown_out) = measure(Holes::Unknown);
-    assert!(!unknown_out.grasps.is_empty());
-    assert!(unknown_out.grasps.iter().all(|g| g.x > 90.0), "only bar B: {:?}", unknown_out.grasps);
-    assert_eq!(unknown.correct, unknown.returned);
+    for policy in [HolePolicy::Unknown, HolePolicy::Share(0.3), Options::default().holes] {
+        let (q, out) = measure(policy);
+        assert!(!out.grasps.is_empty());
+        assert!(out.grasps.iter().all(|g| g.x > 90.0), "{policy:?}: only bar B: {:?}", out.grasps);
+        assert_eq!(q.correct, q.returned, "{policy:?}");
+    }
     // The explanation says how much of a plate had no reading.
     let g = free_out.grasps.iter().find(|g| g.x < 50.0).unwrap();
     assert!(g.geometry.holes.is_some_and(|h| h > 0.2), "{g:?}");
