@@ -268,15 +268,42 @@ impl DetectionQuality {
     }
 }
 
-/// Scores grasps found on one scene against its noise-free depth and adds them to `q`.
-pub fn score_detection(
-    q: &mut DetectionQuality,
-    clean: &crate::imaging::DepthImage,
-    gt: &ground_truth::Params,
-    grasps: &[GraspPose],
-) -> Result<(), ground_truth::GroundTruthError> {
-    let exact = ground_truth::compute(clean, gt, false)?;
-    let (label, parts) = ground_truth::regions(&exact.mask, clean.width as usize);
+impl Detector {
+    /// The grasps this detector finds on a shot, best first (`seed` orders the baseline).
+    pub fn find(&self, model: &Model, shot: &Shot, seed: u64) -> Result<Vec<GraspPose>, multigrasp::DetectError> {
+        Ok(match self {
+            Self::Multigrasp(opts) => {
+                multigrasp::run(model, shot, opts)?.grasps.iter().map(|g| GraspPose::new(g.x, g.y, g.theta)).collect()
+            }
+            Self::GroundTruthOnSensor => ground_truth_on_sensor(shot, multigrasp::DEFAULT_TOP_K, seed)?,
+        })
+    }
+}
+
+/// What grasps on one scene are measured against: its noise-free depth and the graspable
+/// parts there (connected regions of the exact mask), computed once for every detector.
+pub struct Reference<'a> {
+    clean: &'a crate::imaging::DepthImage,
+    gt: &'a ground_truth::Params,
+    label: Vec<u32>,
+    parts: usize,
+}
+
+impl<'a> Reference<'a> {
+    /// Runs the processor on the noise-free depth `clean` and finds its parts.
+    pub fn new(
+        clean: &'a crate::imaging::DepthImage,
+        gt: &'a ground_truth::Params,
+    ) -> Result<Self, ground_truth::GroundTruthError> {
+        let exact = ground_truth::compute(clean, gt, false)?;
+        let (label, parts) = ground_truth::regions(&exact.mask, clean.width as usize);
+        Ok(Self { clean, gt, label, parts })
+    }
+}
+
+/// Scores grasps found on one scene against its reference and adds them to `q`.
+pub fn score_detection(q: &mut DetectionQuality, reference: &Reference, grasps: &[GraspPose]) {
+    let (clean, gt, label, parts) = (reference.clean, reference.gt, &reference.label, reference.parts);
     let hits: Vec<Option<(u32, u32)>> = grasps
         .par_iter()
         .map(|g| ground_truth::positive_near(clean, gt, g.x, g.y, g.theta, GRASPABLE_WITHIN_PX, GRASPABLE_WITHIN_DEG))
@@ -297,7 +324,6 @@ pub fn score_detection(
     }
     q.covered.0 += covered.iter().filter(|&&c| c).count();
     q.covered.1 += parts;
-    Ok(())
 }
 
 /// The baseline detector on one shot (see [`Detector::GroundTruthOnSensor`]).
@@ -350,21 +376,13 @@ pub fn detection_quality(
         let images = store.scene_images(&info)?;
         let shot = Shot { depth: &images.depth, ir: images.ir.as_ref(), fx: info.fx, gripper: Gripper::default() };
         let gt = ground_truth::Params { fx: info.fx, ..Default::default() };
+        let detect_err = |e: multigrasp::DetectError| EvalError::Detect { scene: id, source: e };
+        let reference = Reference::new(&clean, &gt).map_err(|e| detect_err(e.into()))?;
         for (k, (_, detector)) in detectors.iter().enumerate() {
             let started = std::time::Instant::now();
-            let model_err = |e: multigrasp::DetectError| EvalError::Detect { scene: id, source: e };
-            let grasps: Vec<GraspPose> = match detector {
-                Detector::Multigrasp(opts) => multigrasp::run(model, &shot, opts)
-                    .map_err(model_err)?
-                    .grasps
-                    .iter()
-                    .map(|g| GraspPose { x: g.x, y: g.y, theta: g.theta })
-                    .collect(),
-                Detector::GroundTruthOnSensor => ground_truth_on_sensor(&shot, multigrasp::DEFAULT_TOP_K, id as u64)
-                    .map_err(|e| model_err(e.into()))?,
-            };
+            let grasps = detector.find(model, &shot, id as u64).map_err(detect_err)?;
             elapsed[k] += started.elapsed().as_secs_f64() * 1e3;
-            score_detection(&mut out[k], &clean, &gt, &grasps).map_err(|e| model_err(e.into()))?;
+            score_detection(&mut out[k], &reference, &grasps);
         }
     }
     for (q, ms) in out.iter_mut().zip(elapsed) {

@@ -115,18 +115,16 @@ impl MultigraspArgs {
             MethodArg::Thesis => Method::Thesis,
         };
         let holes = self.holes.unwrap_or(Options::default().holes);
-        let centre = ((width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0);
-        let principal_point = (self.cx.is_some() || self.cy.is_some())
-            .then(|| (self.cx.unwrap_or(centre.0), self.cy.unwrap_or(centre.1)));
         let opts = Options {
             method,
             params,
-            min_score: if method == Method::Exact { self.threshold } else { None },
+            min_score: self.threshold,
             top_k: self.top_k,
             nms_px: self.nms_px,
             nms_deg: self.nms_deg,
             holes,
-            principal_point,
+            cx: self.cx,
+            cy: self.cy,
             ..Options::default()
         };
         opts.validate(width, height).map_err(|e| CliError::msg(format!("--{}: {e}", e.field.replace('_', "-"))))

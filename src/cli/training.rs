@@ -7,7 +7,6 @@ use std::time::Instant;
 use clap::Args;
 use grasplab::dataset::{self, Options};
 use grasplab::evaluate::{self, Detector};
-use grasplab::geometry::GraspPose;
 use grasplab::gripper::Gripper;
 use grasplab::imaging::{self, Limits};
 use grasplab::multigrasp::{self, HolePolicy, Method, Ranking};
@@ -175,17 +174,7 @@ fn eval_frame(a: &EvalArgs, frame: &std::path::Path, background: &std::path::Pat
     println!("{}: the 10 best grasps on an object (≥ 15 mm nearer than the empty bin):", frame.display());
     for (name, detector) in detectors() {
         let started = Instant::now();
-        let grasps: Vec<GraspPose> = match detector {
-            Detector::Multigrasp(opts) => multigrasp::run(&model, &shot, &opts)
-                .plain()?
-                .grasps
-                .iter()
-                .map(|g| GraspPose { x: g.x, y: g.y, theta: g.theta })
-                .collect(),
-            Detector::GroundTruthOnSensor => {
-                evaluate::ground_truth_on_sensor(&shot, multigrasp::DEFAULT_TOP_K, 1).plain()?
-            }
-        };
+        let grasps = detector.find(&model, &shot, 1).plain()?;
         let (on, of) = evaluate::on_objects(&shot, &empty, &grasps, 10);
         println!("  {name}: {on} of {of} ({:.0} ms)", started.elapsed().as_secs_f64() * 1e3);
     }

@@ -108,10 +108,10 @@ pub const DEFAULT_HOLES: HolePolicy = HolePolicy::Share(0.3);
 pub struct Options {
     /// The method.
     pub method: Method,
-    /// The thesis method's grid and threshold (its threshold also bounds the exact method's
-    /// scores when `threshold` was given).
+    /// The thesis method's grid and threshold.
     pub params: Params,
-    /// The least network score a returned grasp has (exact method; default none).
+    /// The least score a returned grasp has (default none). A request's `threshold` sets both
+    /// this and the thesis method's, whose grasps reach it anyway.
     pub min_score: Option<f32>,
     /// At most this many grasps.
     pub top_k: Option<usize>,
@@ -123,8 +123,10 @@ pub struct Options {
     /// What a missing depth reading under a plate counts as on the sensor depth
     /// ([`DEFAULT_HOLES`]).
     pub holes: HolePolicy,
-    /// The principal point `(cx, cy)` in pixels; default the image centre.
-    pub principal_point: Option<(f64, f64)>,
+    /// The principal point's x in pixels; default the image centre's.
+    pub cx: Option<f64>,
+    /// The principal point's y in pixels; default the image centre's.
+    pub cy: Option<f64>,
     /// How the exact method ranks its candidates.
     pub ranking: Ranking,
 }
@@ -139,7 +141,8 @@ impl Default for Options {
             nms_px: None,
             nms_deg: None,
             holes: DEFAULT_HOLES,
-            principal_point: None,
+            cx: None,
+            cy: None,
             ranking: Ranking::default(),
         }
     }
@@ -176,13 +179,11 @@ impl Options {
         {
             return bad("threshold", format!("threshold must be in [0, 1], got {s}"));
         }
-        if let Some((cx, cy)) = self.principal_point {
-            let (w, h) = (width as f64, height as f64);
-            if !cx.is_finite() || !(0.0..w).contains(&cx) {
-                return bad("cx", format!("cx must lie in the image, [0, {w}), got {cx}"));
-            }
-            if !cy.is_finite() || !(0.0..h).contains(&cy) {
-                return bad("cy", format!("cy must lie in the image, [0, {h}), got {cy}"));
+        for (field, v, extent) in [("cx", self.cx, width), ("cy", self.cy, height)] {
+            if let Some(v) = v
+                && (!v.is_finite() || !(0.0..extent as f64).contains(&v))
+            {
+                return bad(field, format!("{field} must lie in the image, [0, {extent}), got {v}"));
             }
         }
         Ok(self)
@@ -359,7 +360,8 @@ fn explain(shot: &Shot, gt: &ground_truth::Params, opts: &Options, pose: GraspPo
     let depth_m = center_depth(shot.depth, pose.x, pose.y).unwrap_or(0.0);
     let width_m = shot.gripper.plate_distance;
     let width_px = if depth_m > 0.0 { shot.fx * width_m / depth_m } else { 0.0 };
-    let (cx, cy) = opts.principal_point.unwrap_or_else(|| image_centre(shot));
+    let centre = image_centre(shot);
+    let (cx, cy) = (opts.cx.unwrap_or(centre.0), opts.cy.unwrap_or(centre.1));
     let position_m = [(pose.x - cx) * depth_m / shot.fx, (pose.y - cy) * depth_m / shot.fx, depth_m];
     let mut check = ground_truth::check_pose(shot.depth, gt, pose.x, pose.y, pose.theta);
     check.clear &= opts.holes.allows(check.holes);

@@ -123,25 +123,17 @@ fn options(d: &SceneMultigrasp, width: u32, height: u32) -> Result<Options, AppE
         }
         k => k.map(|k| k as usize),
     };
-    let principal_point = match (d.cx, d.cy) {
-        (None, None) => None,
-        (cx, cy) => {
-            let centre = ((width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0);
-            Some((cx.unwrap_or(centre.0), cy.unwrap_or(centre.1)))
-        }
-    };
     let params = Params::from_numbers(d.threshold, d.stride, d.padding, d.reevaluate)?;
     let opts = Options {
         method,
         params,
-        // The thesis method's threshold is in its params; the exact method bounds its scores
-        // only when asked to.
-        min_score: if method == Method::Exact { d.threshold.map(|t| t as f32) } else { None },
+        min_score: d.threshold.map(|t| t as f32),
         top_k,
         nms_px: d.nms_px,
         nms_deg: d.nms_deg,
         holes,
-        principal_point,
+        cx: d.cx,
+        cy: d.cy,
         ..Options::default()
     };
     Ok(opts.validate(width, height)?)

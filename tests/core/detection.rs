@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use grasplab::classifier::Model;
-use grasplab::evaluate::{DetectionQuality, score_detection};
+use grasplab::evaluate::{DetectionQuality, Reference, score_detection};
 use grasplab::geometry::{GraspPose, angle_diff};
 use grasplab::gripper::Gripper;
 use grasplab::ground_truth;
@@ -44,7 +44,8 @@ fn precision_at_k_and_coverage_count_what_is_known() {
     let mut q = DetectionQuality::default();
     // On bar A across it (correct), then on the open floor (wrong); bar B gets nothing.
     let grasps = [GraspPose::new(42.5, 40.0, 0.0), GraspPose::new(20.0, 100.0, 0.0)];
-    score_detection(&mut q, &clean, &gt, &grasps).unwrap();
+    let reference = Reference::new(&clean, &gt).unwrap();
+    score_detection(&mut q, &reference, &grasps);
     assert_eq!((q.scenes, q.returned, q.correct), (1, 2, 1));
     assert_eq!(q.at_k, [(1, 1), (1, 2), (1, 2)]);
     assert_eq!(q.precision_at(0), 1.0);
@@ -52,7 +53,7 @@ fn precision_at_k_and_coverage_count_what_is_known() {
     assert_eq!(q.covered, (1, 2), "two graspable parts, one with a correct grasp");
     // Along the bar is not a grasp: both plates would land on it.
     let mut along = DetectionQuality::default();
-    score_detection(&mut along, &clean, &gt, &[GraspPose::new(42.5, 40.0, std::f64::consts::FRAC_PI_2)]).unwrap();
+    score_detection(&mut along, &reference, &[GraspPose::new(42.5, 40.0, std::f64::consts::FRAC_PI_2)]);
     assert_eq!(along.correct, 0);
 }
 
@@ -95,7 +96,7 @@ fn exact_grasps_are_clear_suppressed_and_explained() {
 fn position_is_the_pinhole_projection_of_the_centre() {
     let d = two_bars();
     let m = depth_model();
-    let opts = Options { principal_point: Some((70.0, 50.0)), ..Options::default() };
+    let opts = Options { cx: Some(70.0), cy: Some(50.0), ..Options::default() };
     let out = multigrasp::run(&m, &shot(&d), &opts).unwrap();
     for g in &out.grasps {
         let z = 0.66;
@@ -123,7 +124,7 @@ fn the_hole_policy_keeps_plates_off_a_part_that_dropped_out() {
     let measure = |holes: HolePolicy| {
         let out = multigrasp::run(&m, &shot(&sensor), &Options { holes, ..Options::default() }).unwrap();
         let mut q = DetectionQuality::default();
-        score_detection(&mut q, &clean, &gt, &poses(&out)).unwrap();
+        score_detection(&mut q, &Reference::new(&clean, &gt).unwrap(), &poses(&out));
         (q, out)
     };
     let (free, free_out) = measure(HolePolicy::Free);
