@@ -417,6 +417,19 @@ fn buckets(params: &Params, units: &[u16], scale: f64) -> Vec<Bucket> {
     out
 }
 
+/// The footprints a bucket's pixels are tested with.
+enum BucketFootprints {
+    /// The one unit's own.
+    Exact(Footprints),
+    /// Inside every exact footprint of the bucket, and containing each.
+    Bounds {
+        /// Inside every exact footprint.
+        inner: Footprints,
+        /// Containing every exact footprint.
+        outer: Footprints,
+    },
+}
+
 /// A margin in pixels that absorbs rounding in the conservative footprints.
 const SAFE_PX: f64 = 1e-6;
 
@@ -709,18 +722,22 @@ pub fn compute(depth: &DepthImage, params: &Params, with_angles: bool) -> Result
     }
     let units: Vec<u16> = (1..=u16::MAX).filter(|&u| needed[u as usize]).collect();
     let buckets = buckets(params, &units, scale);
-    let shared: Vec<Option<(Footprints, Footprints)>> = buckets
+    // A single-unit bucket has its unit's exact footprints; the others their conservative pair.
+    let shared: Vec<BucketFootprints> = buckets
         .par_iter()
         .map(|b| {
-            (b.len() > 1).then(|| {
+            if b.len() == 1 {
+                BucketFootprints::Exact(Footprints::build(params, &trig, b.near * scale))
+            } else {
                 let (lo, hi) = (params.plate_sizes(b.near * scale), params.plate_sizes(b.far * scale));
-                (Footprints::with_sizes(&trig, inner_sizes(lo, hi)), Footprints::with_sizes(&trig, outer_sizes(lo, hi)))
-            })
+                BucketFootprints::Bounds {
+                    inner: Footprints::with_sizes(&trig, inner_sizes(lo, hi)),
+                    outer: Footprints::with_sizes(&trig, outer_sizes(lo, hi)),
+                }
+            }
         })
         .collect();
-    // A unit's exact footprints: all angles built now for single-unit buckets; in the others,
-    // one angle at a time, on demand (few poses need them).
-    let exact: Vec<OnceLock<Footprints>> = units.iter().map(|_| OnceLock::new()).collect();
+    // In a bucket of several units, a unit's exact footprint of one angle, built on demand.
     let lazy: Vec<OnceLock<Vec<OnceLock<Footprints>>>> = units.iter().map(|_| OnceLock::new()).collect();
     let mut index = vec![u32::MAX; 65536];
     let mut bucket_of = vec![u32::MAX; 65536];
@@ -729,15 +746,7 @@ pub fn compute(depth: &DepthImage, params: &Params, with_angles: bool) -> Result
             index[u as usize] = i as u32;
             bucket_of[u as usize] = k as u32;
         }
-        if b.len() == 1 {
-            let u = units[b.first];
-            let _ = exact[b.first].set(Footprints::build(params, &trig, u as f64 * scale));
-        }
     }
-    let exact_of = |u: u16| -> &Footprints {
-        let i = index[u as usize] as usize;
-        exact[i].get_or_init(|| Footprints::build(params, &trig, u as f64 * scale))
-    };
     // One angle's exact footprint of unit `u` (its `per_angle[0]`).
     let exact_angle = |u: u16, j: usize| -> &Footprints {
         let i = index[u as usize] as usize;
@@ -787,10 +796,11 @@ pub fn compute(depth: &DepthImage, params: &Params, with_angles: bool) -> Result
             }
             let t = thresh[u as usize];
             let (xi, yi) = (x as i32, y as i32);
-            let bounds = shared[bucket_of[u as usize] as usize].as_ref();
+            let bucket = &shared[bucket_of[u as usize] as usize];
             for j in 0..n_angles {
-                let ok = match bounds {
-                    Some((inner, outer)) => {
+                let ok = match bucket {
+                    BucketFootprints::Exact(fp) => fits(&fp.per_angle[j], &fp.spans, xi, yi, t),
+                    BucketFootprints::Bounds { inner, outer } => {
                         if !fits(&inner.per_angle[j], &inner.spans, xi, yi, t) {
                             false
                         } else if fits(&outer.per_angle[j], &outer.spans, xi, yi, t) {
@@ -799,10 +809,6 @@ pub fn compute(depth: &DepthImage, params: &Params, with_angles: bool) -> Result
                             let fp = exact_angle(u, j);
                             fits(&fp.per_angle[0], &fp.spans, xi, yi, t)
                         }
-                    }
-                    None => {
-                        let fp = exact_of(u);
-                        fits(&fp.per_angle[j], &fp.spans, xi, yi, t)
                     }
                 };
                 if ok {
