@@ -114,7 +114,7 @@ impl MultigraspArgs {
             MethodArg::Exact => Method::Exact,
             MethodArg::Thesis => Method::Thesis,
         };
-        let holes = self.holes.unwrap_or(Options::default().holes);
+        let holes = self.holes.unwrap_or(multigrasp::DEFAULT_HOLES);
         let opts = Options {
             method,
             params,

@@ -111,15 +111,15 @@ fn options(d: &SceneMultigrasp, width: u32, height: u32) -> Result<Options, AppE
             .ok_or_else(|| AppError::invalid("method", format!("method must be exact or thesis, got {name:?}")))?,
     };
     let holes = match d.holes.as_deref() {
-        None => Options::default().holes,
+        None => multigrasp::DEFAULT_HOLES,
         Some(name) => HolePolicy::from_name(name).ok_or_else(|| {
             AppError::invalid("holes", format!("holes must be free, unknown or a share from 0 to 1, got {name:?}"))
         })?,
     };
+    // Its range is the library's check (`Options::validate`); only wholeness is the request's.
     let top_k = match d.top_k {
-        Some(k) if k.fract() != 0.0 || !(1.0..=multigrasp::MAX_TOP_K as f64).contains(&k) => {
-            let detail = format!("top_k must be a whole number from 1 to {}, got {k}", multigrasp::MAX_TOP_K);
-            return Err(AppError::invalid("top_k", detail));
+        Some(k) if k.fract() != 0.0 || k < 0.0 => {
+            return Err(AppError::invalid("top_k", format!("top_k must be a whole number, got {k}")));
         }
         k => k.map(|k| k as usize),
     };
