@@ -9,7 +9,7 @@ use grasplab::camera::Camera;
 use grasplab::demo::DEMO_SCENES;
 use grasplab::imaging::Limits;
 use grasplab::labels::LabelClass;
-use grasplab::synth::SynthParams;
+use grasplab::synth::{Family, SynthParams};
 
 use super::args::{CameraArgs, DataArgs};
 use super::{CliError, Context};
@@ -72,6 +72,29 @@ pub struct SynthArgs {
     /// Image height.
     #[arg(long, default_value_t = SynthParams::default().height)]
     height: u32,
+    /// The world family to render (classic, links, frames, rods, cylinders, rings, fins,
+    /// brackets, mixed), or `mix` for one drawn per scene.
+    #[arg(long, default_value = MIX, value_parser = parse_family)]
+    family: FamilyChoice,
+    /// Also write a contact sheet of the families (one scene each: IR | depth | RGB) to this PNG.
+    #[arg(long)]
+    contact_sheet: Option<PathBuf>,
+}
+
+/// What `--family` names: one family, or the mix (`None`).
+type FamilyChoice = Option<Family>;
+
+/// The `--family` value that draws a family per scene.
+const MIX: &str = "mix";
+
+fn parse_family(s: &str) -> Result<FamilyChoice, String> {
+    if s == MIX {
+        return Ok(None);
+    }
+    Family::from_name(s).map(Some).ok_or_else(|| {
+        let names: Vec<_> = Family::ALL.iter().map(|f| f.name()).collect();
+        format!("unknown family {s:?}: one of {}, or {MIX}", names.join(", "))
+    })
 }
 
 impl TryFrom<&SynthArgs> for SynthParams {
@@ -87,7 +110,7 @@ impl TryFrom<&SynthArgs> for SynthParams {
                 SIDES.end()
             )));
         }
-        Ok(SynthParams { width: a.width, height: a.height, ..Default::default() })
+        Ok(SynthParams { width: a.width, height: a.height, family: a.family, ..Default::default() })
     }
 }
 
@@ -97,9 +120,15 @@ pub fn synth(a: SynthArgs) -> Result<(), CliError> {
     let start = Instant::now();
     grasplab::synth::generate(&a.out, a.scenes, a.seed, &params, |name, scene| {
         let pos = scene.labels.iter().filter(|l| l.class == LabelClass::Positive).count();
-        println!("{name}: {pos} positive, {} negative labels", scene.labels.len() - pos);
+        println!("{name} ({}): {pos} positive, {} negative labels", scene.family, scene.labels.len() - pos);
     })
     .context(a.out.display())?;
     println!("{} scenes in {} ({:.1} s)", a.scenes, a.out.display(), start.elapsed().as_secs_f64());
+    if let Some(path) = &a.contact_sheet {
+        let sheet = grasplab::synth::contact_sheet(a.seed, &params);
+        let png = grasplab::imaging::png_rgb8(sheet).context(path.display())?;
+        std::fs::write(path, png).context(path.display())?;
+        println!("contact sheet of {} families in {}", Family::ALL.len(), path.display());
+    }
     Ok(())
 }

@@ -4,7 +4,7 @@ use std::f64::consts::PI;
 
 use super::SynthParams;
 use super::geom::quads_overlap;
-use super::parts::{Cuboid, LinkDims, Posture, part_boxes};
+use super::parts::{Cuboid, LinkDims, Posture, Shape, part_boxes};
 use super::tote::{Bin, FLOOR, PART0, RIM, TABLE, WALL};
 use crate::rng::Xoshiro256;
 
@@ -28,8 +28,9 @@ pub(super) struct Layout {
     /// The boxes of all placed parts.
     pub(super) cuboids: Vec<Cuboid>,
     /// Per part, placed or not (indexed by surface id − [`PART0`]).
-    materials: Vec<Material>,
-    tote: ToteLook,
+    pub(super) materials: Vec<Material>,
+    /// The tote's and the table's appearance.
+    pub(super) tote: ToteLook,
     /// Seed of the texture noise.
     pub(super) texture_seed: u64,
 }
@@ -49,11 +50,11 @@ impl Layout {
 
 /// The appearance of the tote's surfaces and of the table.
 #[derive(Debug, Clone, Copy)]
-struct ToteLook {
-    floor: Material,
-    wall: Material,
-    rim: Material,
-    table: Material,
+pub(super) struct ToteLook {
+    pub(super) floor: Material,
+    pub(super) wall: Material,
+    pub(super) rim: Material,
+    pub(super) table: Material,
 }
 
 /// The parts' finish: mostly one production lot; `style` decides whether all parts share
@@ -67,10 +68,10 @@ struct Lot {
 /// Where parts heap up: pile centres in the bin frame, their spread, and the share of
 /// parts dropped on a pile rather than anywhere on the floor.
 #[derive(Debug, Clone)]
-struct Piles {
-    centres: Vec<(f64, f64)>,
-    sigma: f64,
-    share: f64,
+pub(super) struct Piles {
+    pub(super) centres: Vec<(f64, f64)>,
+    pub(super) sigma: f64,
+    pub(super) share: f64,
 }
 
 /// One part before placement.
@@ -83,15 +84,15 @@ struct PartSpec {
 
 /// A part's position and yaw (cos/sin) in the bin frame.
 #[derive(Debug, Clone, Copy)]
-struct Placement {
-    px: f64,
-    py: f64,
-    c: f64,
-    s: f64,
+pub(super) struct Placement {
+    pub(super) px: f64,
+    pub(super) py: f64,
+    pub(super) c: f64,
+    pub(super) s: f64,
 }
 
 /// `base` scaled by a random brightness and per channel by a smaller random tint.
-fn jitter_rgb(rng: &mut Xoshiro256, base: [f64; 3], amount: f64) -> [f64; 3] {
+pub(super) fn jitter_rgb(rng: &mut Xoshiro256, base: [f64; 3], amount: f64) -> [f64; 3] {
     let k = 1.0 + rng.range(-amount, amount);
     base.map(|v| (v * k * (1.0 + rng.range(-amount, amount) * 0.5)).clamp(0.0, 1.0))
 }
@@ -152,6 +153,7 @@ fn sample_bin(rng: &mut Xoshiro256, p: &SynthParams) -> Bin {
         yr,
         rim_w: rng.range(0.015, 0.035),
         z_table: z_floor + rng.range(0.005, 0.04),
+        flat: false,
     }
 }
 
@@ -174,7 +176,7 @@ fn sample_families(rng: &mut Xoshiro256) -> Vec<LinkDims> {
 }
 
 /// The dimensions of one family of links.
-fn sample_family(rng: &mut Xoshiro256) -> LinkDims {
+pub(super) fn sample_family(rng: &mut Xoshiro256) -> LinkDims {
     // Bars skew thin and frames wide, within the ranges, so that many lie-flat links have
     // a hole a plate fits into (the ground truth decides which really do).
     let length = 0.030 + 0.030 * rng.unit().powf(0.35);
@@ -186,7 +188,7 @@ fn sample_family(rng: &mut Xoshiro256) -> LinkDims {
 }
 
 /// Bare steel: grey, dark in IR, shiny.
-fn steel(rng: &mut Xoshiro256) -> Material {
+pub(super) fn steel(rng: &mut Xoshiro256) -> Material {
     let g = rng.range(0.36, 0.55);
     Material {
         ir: rng.range(0.18, 0.32),
@@ -201,7 +203,7 @@ const PALETTE: [[f64; 3]; 5] =
     [[0.12, 0.12, 0.13], [0.15, 0.3, 0.7], [0.9, 0.75, 0.15], [0.2, 0.55, 0.25], [0.85, 0.85, 0.82]];
 
 /// Painted metal: a colour of [`PALETTE`], dark in IR, a little shiny.
-fn painted(rng: &mut Xoshiro256) -> Material {
+pub(super) fn painted(rng: &mut Xoshiro256) -> Material {
     let base = PALETTE[rng.int(0, PALETTE.len() - 1)];
     Material { ir: rng.range(0.15, 0.3), rgb: jitter_rgb(rng, base, 0.06), spec: rng.range(0.08, 0.2), texture: 0.04 }
 }
@@ -214,7 +216,7 @@ fn sample_lot(rng: &mut Xoshiro256) -> Lot {
 }
 
 /// Where the piles are, how wide, and how many parts go onto them.
-fn sample_piles(rng: &mut Xoshiro256, bin: &Bin) -> Piles {
+pub(super) fn sample_piles(rng: &mut Xoshiro256, bin: &Bin) -> Piles {
     let (xf, yf) = (bin.xf, bin.yf);
     let n_piles = rng.int(1, 3);
     let centres: Vec<(f64, f64)> = (0..n_piles)
@@ -304,7 +306,7 @@ fn place_part(
 }
 
 /// A part's centre in the bin frame: near a pile, or anywhere on the floor.
-fn sample_position(rng: &mut Xoshiro256, bin: &Bin, piles: &Piles) -> (f64, f64) {
+pub(super) fn sample_position(rng: &mut Xoshiro256, bin: &Bin, piles: &Piles) -> (f64, f64) {
     if rng.chance(piles.share) {
         let (cx, cy) = piles.centres[rng.int(0, piles.centres.len() - 1)];
         (cx + piles.sigma * rng.normal(), cy + piles.sigma * rng.normal())
@@ -315,20 +317,27 @@ fn sample_position(rng: &mut Xoshiro256, bin: &Bin, piles: &Piles) -> (f64, f64)
 
 /// The camera-frame boxes of a part in `posture` at `at`, standing on the floor.
 fn place_boxes(bin: &Bin, posture: Posture, dims: LinkDims, at: Placement, part: usize) -> Vec<Cuboid> {
+    let pieces: Vec<_> = part_boxes(posture, dims, 0.0).into_iter().map(|b| (b, Shape::Box)).collect();
+    place_pieces(bin, &pieces, at, part)
+}
+
+/// The camera-frame solids of a part made of `pieces` (`(cx, cy, half_x, half_y, h0, h1)` in
+/// its own frame, and their shapes) at `at`, standing on the floor.
+pub(super) fn place_pieces(bin: &Bin, pieces: &[([f64; 6], Shape)], at: Placement, part: usize) -> Vec<Cuboid> {
     let Placement { px, py, c, s } = at;
-    part_boxes(posture, dims, 0.0)
-        .into_iter()
-        .map(|[bx, by, hx, hy, h0, h1]| {
+    pieces
+        .iter()
+        .map(|&([bx, by, hx, hy, h0, h1], shape)| {
             let (lx, ly) = (px + bx * c - by * s, py + bx * s + by * c);
             let (x, y) = bin.world(lx, ly);
             let (wc, ws) = (c * bin.c - s * bin.s, s * bin.c + c * bin.s);
-            Cuboid { x, y, c: wc, s: ws, hl: hx, hw: hy, h0, h1, part }
+            Cuboid { x, y, c: wc, s: ws, hl: hx, hw: hy, h0, h1, part, shape }
         })
         .collect()
 }
 
 /// Whether every corner of `boxes` lies on the floor, 2 mm clear of the walls.
-fn on_floor(bin: &Bin, boxes: &[Cuboid]) -> bool {
+pub(super) fn on_floor(bin: &Bin, boxes: &[Cuboid]) -> bool {
     boxes.iter().flat_map(|b| b.corners()).all(|[x, y]| {
         let (lx, ly) = bin.local(x, y);
         lx.abs() <= bin.xf - 0.002 && ly.abs() <= bin.yf - 0.002
@@ -337,7 +346,7 @@ fn on_floor(bin: &Bin, boxes: &[Cuboid]) -> bool {
 
 /// The height `boxes` rest at: the highest top among the placed boxes under their footprint
 /// (0, the floor, if none).
-fn resting_height(boxes: &[Cuboid], placed: &[Cuboid]) -> f64 {
+pub(super) fn resting_height(boxes: &[Cuboid], placed: &[Cuboid]) -> f64 {
     boxes
         .iter()
         .flat_map(|b| {

@@ -27,6 +27,21 @@
 //! - `rgb`: the same scene in colour under a ceiling light (tote colour, steel-grey or
 //!   painted parts, dirt texture, highlights, noise).
 //!
+//! # Worlds (domain randomisation)
+//! The look above is one family of worlds, [`Family::Classic`] (the demo's, and the default of
+//! [`SynthParams`]). The others ([`Family::ALL`]; `world`) are named after the parts in the
+//! bin — chain links, open frames of other sizes, rods and bars, lying cylinders and upright
+//! discs, washers and rings, standing fins, L-brackets, or all of them mixed — with blocks
+//! too large to grasp among them, parts piled and touching, finishes from black rubber to
+//! white plastic. Everything else is drawn per scene: the camera 0.4–1.0 m above the floor,
+//! fx 380–650 (at 640 px wide), depth units of 1 mm or 0.1 mm, up to 6° of tilt (`camera`);
+//! the bin's size, walls 3–15 cm high or none at all (a flat table), their slope, the rim,
+//! its place and turn in view, the tote's colour and IR albedo; and an active-stereo sensor
+//! (`stereo`, RealSense D400-like): noise σ_z = z²·σ_d/(fx·B), quantisation to the unit,
+//! occlusion bands beside raised edges on the side away from the second imager, dropouts on
+//! dark surfaces and steep faces, flying pixels at edges, speckle holes, and an IR image with
+//! or without the projector's dots. A mix (`family: None`) draws the family from the seed.
+//!
 //! # Labels (SPEC §4, §5)
 //! Positives come from the ground-truth processor (SPEC §3) run on `clean_depth` with the
 //! angle sets, at the gripper of [`SynthParams`]. Seeds are graspable pixels with the
@@ -56,10 +71,12 @@
 //! stage, so a seed renders the same scene in every version that keeps [`GENERATOR`].
 //!
 //! # Stages (one submodule each)
-//! `layout` samples the tote and the parts (`tote`, `parts`: their shapes), `raster` casts
-//! the rays, `sensor` adds the depth camera's noise, `shading` renders IR and RGB, and
+//! `layout` samples the classic tote and parts, `world` the randomised worlds (`tote`,
+//! `parts`: their shapes; `camera`: the pinhole), `raster` casts the rays, `sensor` (classic)
+//! and `stereo` (worlds) add the depth camera's noise, `shading` renders IR and RGB, and
 //! `positives` and `negatives` draw the labels; `geom` and `noise` are shared helpers.
 
+mod camera;
 mod geom;
 mod layout;
 mod negatives;
@@ -69,7 +86,10 @@ mod positives;
 mod raster;
 mod sensor;
 mod shading;
+mod sheet;
+mod stereo;
 mod tote;
+mod world;
 
 use std::path::Path;
 
@@ -79,15 +99,19 @@ use crate::imaging::{self, DepthImage, IrImage};
 use crate::labels::{self, Label};
 use crate::rng::{Xoshiro256, splitmix64};
 
-use layout::sample_layout;
+use camera::Camera;
+use layout::{Layout, sample_layout};
 use negatives::negative_labels;
 use positives::{AngleSets, POS_RULE, positive_labels};
 use raster::{edge_map, raycast, to_units};
 use sensor::sensor_depth;
 use shading::{ambient_occlusion, render_ir, render_rgb};
+pub use sheet::contact_sheet;
+pub use world::Family;
+use world::sample_world;
 
 /// The generator's name and version, written into each scene's `.json`.
-pub const GENERATOR: &str = "grasplab synth v1";
+pub const GENERATOR: &str = "grasplab synth v2";
 
 /// What to render (SPEC §1–§2 defaults: 640×480, `fx` 475, millimetre units).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -104,6 +128,11 @@ pub struct SynthParams {
     pub gripper: Gripper,
     /// Inclusive range of the number of parts placed in the bin (default `(8, 24)`).
     pub parts: (usize, usize),
+    /// The world family to render; `None` draws one per scene from its seed, uniformly over
+    /// [`Family::ALL`] (default [`Family::Classic`], the demo's look). `width`, `height`,
+    /// `gripper` and `parts` apply to every family; `fx` and `depth_scale` only to the classic
+    /// one — the others draw their camera and depth unit.
+    pub family: Option<Family>,
 }
 
 impl Default for SynthParams {
@@ -115,6 +144,7 @@ impl Default for SynthParams {
             depth_scale: crate::camera::DEFAULT_DEPTH_SCALE,
             gripper: Gripper::default(),
             parts: (8, 24),
+            family: Some(Family::Classic),
         }
     }
 }
@@ -138,13 +168,15 @@ pub struct SynthScene {
     pub depth_scale: f64,
     /// The seed this scene was rendered from.
     pub seed: u64,
+    /// The world family it belongs to.
+    pub family: Family,
 }
 
 /// Renders the scene of `seed` (a pure function of `seed` and `params`; see the module docs).
 ///
 /// Positive labels are computed from the noise-free depth by the ground-truth processor
-/// (SPEC §3) with `params.gripper`, `params.fx` and the default angle step; negatives avoid
-/// its graspable mask (SPEC §4–§5). Typically 8–20 positives and about as many negatives.
+/// (SPEC §3) with `params.gripper`, the scene's `fx` and the default angle step; negatives
+/// avoid its graspable mask (SPEC §4–§5). Typically 8–20 positives and about as many negatives.
 ///
 /// # Panics
 /// If the image is smaller than 64×64, `fx` or `depth_scale` is not positive and finite,
@@ -153,6 +185,21 @@ pub fn render(seed: u64, params: &SynthParams) -> SynthScene {
     assert!(params.width >= 64 && params.height >= 64, "synthetic scenes need at least 64×64 pixels");
     assert!(params.fx.is_finite() && params.fx > 0.0, "fx must be positive");
     assert!(params.depth_scale.is_finite() && params.depth_scale > 0.0, "depth_scale must be positive");
+    match params.family.unwrap_or_else(|| drawn_family(seed)) {
+        Family::Classic => render_classic(seed, params),
+        family => render_world(seed, params, family),
+    }
+}
+
+/// The family the mix renders for `seed` (its own hash of the seed, so that the classic
+/// scenes of a mix are exactly the classic renderer's).
+fn drawn_family(seed: u64) -> Family {
+    let mut s = seed ^ 0x0066_616D_696C_7921; // "family!"
+    Family::ALL[(splitmix64(&mut s) % Family::ALL.len() as u64) as usize]
+}
+
+/// The classic look: one tote, chain links, a structured-light sensor (the module docs).
+fn render_classic(seed: u64, params: &SynthParams) -> SynthScene {
     let mut root = Xoshiro256::new(seed ^ 0x6772_6173_706C_6162); // "grasplab"
     let mut layout_rng = root.fork();
     let mut depth_rng = root.fork();
@@ -161,7 +208,8 @@ pub fn render(seed: u64, params: &SynthParams) -> SynthScene {
     let mut label_rng = root.fork();
 
     let layout = sample_layout(&mut layout_rng, params);
-    let raster = raycast(&layout, params);
+    let camera = Camera::straight(params);
+    let raster = raycast(&layout, &camera);
     let (w, h) = (params.width, params.height);
     let scale = params.depth_scale;
     let clean_depth = DepthImage::new(w, h, raster.z.iter().map(|&z| to_units(z, scale)).collect(), scale);
@@ -170,19 +218,63 @@ pub fn render(seed: u64, params: &SynthParams) -> SynthScene {
     let ao = ambient_occlusion(&raster);
     let ir = render_ir(&layout, &raster, &shadow, &ao, &mut ir_rng);
     let rgb = render_rgb(&layout, &raster, &ao, &mut rgb_rng);
+    let labels = draw_labels(&raster, &clean_depth, params.gripper, params.fx, &mut label_rng);
+    SynthScene { depth, clean_depth, ir, rgb, labels, fx: params.fx, depth_scale: scale, seed, family: Family::Classic }
+}
 
-    let gtp = GtParams { gripper: params.gripper, fx: params.fx, angle_step: DEFAULT_ANGLE_STEP, ..Default::default() };
-    let gt = ground_truth::compute(&clean_depth, &gtp, true).expect("valid ground-truth parameters");
+/// A randomised world of `family` (module `world`): its own camera, bin, materials and an
+/// active-stereo sensor.
+fn render_world(seed: u64, params: &SynthParams, family: Family) -> SynthScene {
+    let mut root = Xoshiro256::new(seed ^ 0x776F_726C_6473_2121 ^ family as u64); // "worlds!!"
+    let mut layout_rng = root.fork();
+    let mut depth_rng = root.fork();
+    let mut ir_rng = root.fork();
+    let mut rgb_rng = root.fork();
+    let mut label_rng = root.fork();
+
+    let world = sample_world(&mut layout_rng, params, family);
+    let raster = raycast(&world.layout, &world.camera);
+    let (w, h) = (params.width, params.height);
+    let scale = world.depth_scale;
+    let clean_depth = DepthImage::new(w, h, raster.z.iter().map(|&z| to_units(z, scale)).collect(), scale);
+    let albedo = albedo(&world.layout, &raster);
+    let (units, shadow) = world.sensor.depth(&raster, &world.camera, &albedo, scale, &mut depth_rng);
+    let depth = DepthImage::new(w, h, units, scale);
+    let ao = ambient_occlusion(&raster);
+    let mut ir = render_ir(&world.layout, &raster, &shadow, &ao, &mut ir_rng);
+    world.sensor.add_dots(&mut ir, &raster, &albedo, &mut ir_rng);
+    let rgb = render_rgb(&world.layout, &raster, &ao, &mut rgb_rng);
+    let fx = world.camera.fx;
+    let labels = draw_labels(&raster, &clean_depth, params.gripper, fx, &mut label_rng);
+    SynthScene { depth, clean_depth, ir, rgb, labels, fx, depth_scale: scale, seed, family }
+}
+
+/// Each pixel's IR albedo (what the sensor's dropouts and the dots depend on).
+fn albedo(layout: &Layout, r: &raster::Raster) -> Vec<f64> {
+    r.surf.iter().map(|&s| layout.material(s).ir).collect()
+}
+
+/// The labels of a rendered scene: positives from the ground truth of the noise-free depth,
+/// then negatives clear of its graspable mask (the module docs).
+fn draw_labels(
+    raster: &raster::Raster,
+    clean_depth: &DepthImage,
+    gripper: Gripper,
+    fx: f64,
+    rng: &mut Xoshiro256,
+) -> Vec<Label> {
+    let (w, h) = (clean_depth.width, clean_depth.height);
+    let gtp = GtParams { gripper, fx, angle_step: DEFAULT_ANGLE_STEP, ..Default::default() };
+    let gt = ground_truth::compute(clean_depth, &gtp, true).expect("valid ground-truth parameters");
     let sets =
         AngleSets { gt: &gt, bits: gt.angle_bits.as_deref().expect("computed with angles"), w: w as i64, h: h as i64 };
-    let target = label_rng.int(8, 20);
-    let mut labels = positive_labels(&sets, &clean_depth, &gtp, &mut label_rng, target, POS_RULE);
-    let edges = edge_map(&raster);
-    let n_neg = (labels.len() + label_rng.int(0, 2)).clamp(8, 22);
-    let negatives = negative_labels(&raster, &gt, &edges, &labels, &mut label_rng, n_neg);
+    let target = rng.int(8, 20);
+    let mut labels = positive_labels(&sets, clean_depth, &gtp, rng, target, POS_RULE);
+    let edges = edge_map(raster);
+    let n_neg = (labels.len() + rng.int(0, 2)).clamp(8, 22);
+    let negatives = negative_labels(raster, &gt, &edges, &labels, rng, n_neg);
     labels.extend(negatives);
-
-    SynthScene { depth, clean_depth, ir, rgb, labels, fx: params.fx, depth_scale: scale, seed }
+    labels
 }
 
 /// The seed of scene `index` (0-based) of a [`generate`] run with `seed`.
@@ -211,6 +303,7 @@ pub fn write_scene(dir: &Path, name: &str, scene: &SynthScene) -> std::io::Resul
         "fx": scene.fx,
         "seed": scene.seed,
         "generator": GENERATOR,
+        "family": scene.family.name(),
     });
     std::fs::write(dir.join(format!("{name}.json")), serde_json::to_string_pretty(&meta)?)?;
     Ok(())
@@ -272,10 +365,12 @@ mod tests {
         }
         assert_eq!(s.ir.bits, 8);
         let missing = s.depth.units.iter().filter(|&&u| u == 0).count();
-        assert!(missing > 0 && missing < (w * h / 8) as usize, "missing readings {missing}");
+        // The worlds' sensor may lose much of a black tote; the classic one loses little.
+        let most = if s.family == Family::Classic { w * h / 8 } else { w * h / 2 };
+        assert!(missing > 0 && missing < most as usize, "{}: missing readings {missing}", s.family);
         assert!(s.clean_depth.units.iter().all(|&u| u != 0));
 
-        let gtp = GtParams { gripper: p.gripper, fx: p.fx, angle_step: DEFAULT_ANGLE_STEP, ..Default::default() };
+        let gtp = GtParams { gripper: p.gripper, fx: s.fx, angle_step: DEFAULT_ANGLE_STEP, ..Default::default() };
         let gt = ground_truth::compute(&s.clean_depth, &gtp, true).unwrap();
         let pos: Vec<&Label> = s.labels.iter().filter(|l| l.class == LabelClass::Positive).collect();
         let neg: Vec<&Label> = s.labels.iter().filter(|l| l.class == LabelClass::Negative).collect();
@@ -346,12 +441,43 @@ mod tests {
         assert!(s.clean_depth.units.iter().all(|&u| u > 5000), "0.1 mm units");
     }
 
+    #[test]
+    fn every_family_renders_deterministically_with_truthful_labels() {
+        for family in Family::ALL {
+            let p = SynthParams { family: Some(family), ..small() };
+            let s = render(11, &p);
+            assert_eq!(s.family, family);
+            assert_eq!(s, render(11, &p), "{family}: same seed, same scene");
+            assert_ne!(s.depth, render(12, &p).depth, "{family}");
+            check_scene(&s, &p, false);
+        }
+        // The worlds draw their own camera and depth unit.
+        let cams: std::collections::BTreeSet<_> = (0..12)
+            .map(|seed| render(seed, &SynthParams { family: Some(Family::Rods), ..small() }))
+            .map(|s| (s.fx.round() as i64, (s.depth_scale * 1e4).round() as i64))
+            .collect();
+        assert!(cams.len() >= 6 && cams.iter().any(|c| c.1 == 1) && cams.iter().any(|c| c.1 == 10), "{cams:?}");
+    }
+
+    #[test]
+    fn the_mix_draws_every_family_and_its_classic_scenes_are_the_classic_renderer() {
+        let p = SynthParams { family: None, ..small() };
+        let drawn: std::collections::BTreeSet<_> = (0..200).map(drawn_family).collect();
+        assert_eq!(drawn.len(), Family::ALL.len());
+        let seed = (0..).find(|&s| drawn_family(s) == Family::Classic).unwrap();
+        assert_eq!(render(seed, &p), render(seed, &SynthParams { family: Some(Family::Classic), ..p }));
+        for f in Family::ALL {
+            assert_eq!(Family::from_name(f.name()), Some(f));
+        }
+    }
+
     /// The label invariants over many seeds (slow: run with `--ignored`).
     #[test]
     #[ignore]
     fn many_seeds_hold_the_invariants() {
         let mut counts = Vec::new();
-        for (p, seeds) in [(small(), 100..130u64), (SynthParams::default(), 200..210)] {
+        let worlds = SynthParams { family: None, ..SynthParams::default() };
+        for (p, seeds) in [(small(), 100..130u64), (SynthParams::default(), 200..210), (worlds, 300..340)] {
             for seed in seeds {
                 let s = render(seed, &p);
                 check_scene(&s, &p, false);

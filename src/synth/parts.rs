@@ -1,8 +1,24 @@
 //! Part shapes: chain-link frames in their postures and plain blocks, each a set of upright
-//! boxes, and the ray-box intersection that renders them.
+//! boxes, and the solids the world families add (cylinders lying on their side, upright
+//! rings and discs), with the ray intersections that render them.
 
-/// An upright box: centre, yaw (cos/sin), half length along `e1`, half width along `e2`,
-/// heights `h0..h1` above the floor, and the part it belongs to.
+/// What a [`Cuboid`]'s bounds hold.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum Shape {
+    /// The box itself.
+    Box,
+    /// A cylinder lying along `e1`, radius `hw`, its axis halfway between `h0` and `h1`.
+    Cylinder,
+    /// An upright ring: outer radius `hl` (= `hw`), the given inner radius (0: a disc),
+    /// from `h0` to `h1`.
+    Ring {
+        /// Inner radius in metres.
+        inner: f64,
+    },
+}
+
+/// A solid in its bounding upright box: centre, yaw (cos/sin), half length along `e1`, half
+/// width along `e2`, heights `h0..h1` above the floor, its shape, and the part it belongs to.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Cuboid {
     pub(super) x: f64,
@@ -14,6 +30,7 @@ pub(super) struct Cuboid {
     pub(super) h0: f64,
     pub(super) h1: f64,
     pub(super) part: usize,
+    pub(super) shape: Shape,
 }
 
 impl Cuboid {
@@ -26,8 +43,87 @@ impl Cuboid {
         })
     }
 
-    /// Ray `(a·Z, b·Z, Z)` against the box: entry depth and up-frame normal of the face hit.
+    /// Ray `(a·Z, b·Z, Z)` against the solid: entry depth and up-frame normal of the face hit.
     pub(super) fn hit(&self, a: f64, b: f64, z_floor: f64) -> Option<(f64, [f64; 3])> {
+        match self.shape {
+            Shape::Box => self.hit_box(a, b, z_floor),
+            Shape::Cylinder => self.hit_cylinder(a, b, z_floor),
+            Shape::Ring { inner } => self.hit_ring(a, b, z_floor, inner),
+        }
+    }
+
+    /// The ray against the lying cylinder: the slab of its length intersected with the
+    /// depths where the ray is within the radius of the axis (a quadratic in `Z`).
+    fn hit_cylinder(&self, a: f64, b: f64, z_floor: f64) -> Option<(f64, [f64; 3])> {
+        let (c, s) = (self.c, self.s);
+        // Along e1: the slab |k1·Z − m1| ≤ hl.
+        let (k1, m1) = (a * c + b * s, self.x * c + self.y * s);
+        let (mut lo, mut hi, mut end_cap) = (f64::NEG_INFINITY, f64::INFINITY, None);
+        if k1.abs() < 1e-12 {
+            if m1.abs() > self.hl {
+                return None;
+            }
+        } else {
+            let (p, q) = ((m1 - self.hl) / k1, (m1 + self.hl) / k1);
+            (lo, hi) = if p < q { (p, q) } else { (q, p) };
+            end_cap = Some([-k1.signum() * c, -k1.signum() * s, 0.0]);
+        }
+        // Across: v = k2·Z − m2 and height z_floor − Z around the axis at depth q.
+        let (k2, m2) = (-a * s + b * c, -self.x * s + self.y * c);
+        let r = self.hw;
+        let q = z_floor - 0.5 * (self.h0 + self.h1);
+        let (qa, qb, qc) = (k2 * k2 + 1.0, k2 * m2 + q, m2 * m2 + q * q - r * r);
+        let disc = qb * qb - qa * qc;
+        if disc < 0.0 {
+            return None;
+        }
+        let (z1, z2) = ((qb - disc.sqrt()) / qa, (qb + disc.sqrt()) / qa);
+        let z = lo.max(z1);
+        if z > hi.min(z2) {
+            return None;
+        }
+        let normal = if z1 >= lo || end_cap.is_none() {
+            let v = k2 * z1 - m2;
+            let up = q - z1;
+            [v * -s / r, v * c / r, up / r]
+        } else {
+            end_cap.unwrap_or([0.0, 0.0, 1.0])
+        };
+        Some((z, normal))
+    }
+
+    /// The ray against the upright ring: its top face, its outer wall, or — through the hole —
+    /// the inner wall on the far side.
+    fn hit_ring(&self, a: f64, b: f64, z_floor: f64, inner: f64) -> Option<(f64, [f64; 3])> {
+        let (top, bottom) = (z_floor - self.h1, z_floor - self.h0);
+        // |P(Z)|² = A·Z² − 2·B·Z + C for the horizontal offset from the axis.
+        let (qa, qb, qc) = (a * a + b * b, a * self.x + b * self.y, self.x * self.x + self.y * self.y);
+        let within = |r: f64| -> Option<(f64, f64)> {
+            if qa < 1e-18 {
+                return (qc <= r * r).then_some((f64::NEG_INFINITY, f64::INFINITY));
+            }
+            let disc = qb * qb - qa * (qc - r * r);
+            (disc >= 0.0).then(|| ((qb - disc.sqrt()) / qa, (qb + disc.sqrt()) / qa))
+        };
+        let radial = |z: f64, sign: f64| {
+            let (px, py) = (a * z - self.x, b * z - self.y);
+            let l = (px * px + py * py).sqrt().max(1e-12);
+            [sign * px / l, sign * py / l, 0.0]
+        };
+        let (o1, o2) = within(self.hl)?;
+        let (lo, hi) = (top.max(o1), bottom.min(o2));
+        if lo > hi {
+            return None;
+        }
+        let normal_at = |z: f64| if z <= top { [0.0, 0.0, 1.0] } else { radial(z, 1.0) };
+        match within(inner).filter(|_| inner > 0.0) {
+            Some((i1, i2)) if i1 <= lo && lo < i2 => (i2 <= hi).then(|| (i2, radial(i2, -1.0))),
+            _ => Some((lo, normal_at(lo))),
+        }
+    }
+
+    /// The ray against the box: the intersection of its height range and its two slabs.
+    fn hit_box(&self, a: f64, b: f64, z_floor: f64) -> Option<(f64, [f64; 3])> {
         let mut lo = z_floor - self.h1;
         let mut hi = z_floor - self.h0;
         let mut normal = [0.0, 0.0, 1.0];
@@ -110,7 +206,18 @@ mod tests {
 
     #[test]
     fn box_hit_from_above() {
-        let b = Cuboid { x: 0.0, y: 0.0, c: 1.0, s: 0.0, hl: 0.02, hw: 0.01, h0: 0.0, h1: 0.02, part: 0 };
+        let b = Cuboid {
+            x: 0.0,
+            y: 0.0,
+            c: 1.0,
+            s: 0.0,
+            hl: 0.02,
+            hw: 0.01,
+            h0: 0.0,
+            h1: 0.02,
+            part: 0,
+            shape: Shape::Box,
+        };
         let (z, n) = b.hit(0.0, 0.0, 0.7).unwrap();
         assert!((z - 0.68).abs() < 1e-12 && n[2] == 1.0);
         assert!(b.hit(0.1, 0.0, 0.7).is_none());
@@ -121,5 +228,38 @@ mod tests {
         assert!((z - 0.69).abs() < 1e-9 && n[0] < -0.99, "{z} {n:?}");
         // The same ray misses the box on the axis side of the camera.
         assert!(Cuboid { x: -0.12, ..b }.hit(0.1 / 0.69, 0.0, 0.7).is_none());
+    }
+
+    #[test]
+    fn cylinder_and_ring_hits() {
+        // A cylinder of radius 1 cm lying on the floor 0.7 m away, along x.
+        let cyl = Cuboid {
+            x: 0.0,
+            y: 0.0,
+            c: 1.0,
+            s: 0.0,
+            hl: 0.03,
+            hw: 0.01,
+            h0: 0.0,
+            h1: 0.02,
+            part: 0,
+            shape: Shape::Cylinder,
+        };
+        let (z, n) = cyl.hit(0.0, 0.0, 0.7).unwrap();
+        assert!((z - 0.68).abs() < 1e-12 && (n[2] - 1.0).abs() < 1e-9, "{z} {n:?}");
+        // Half a radius off the axis the surface is lower and its normal leans outward.
+        let (z, n) = cyl.hit(0.0, 0.005 / 0.68, 0.7).unwrap();
+        assert!(z > 0.68 && z < 0.69 && n[1] > 0.3, "{z} {n:?}");
+        assert!(cyl.hit(0.0, 0.012 / 0.69, 0.7).is_none());
+        assert!(cyl.hit(0.04 / 0.69, 0.0, 0.7).is_none());
+        // A ring of radius 2 cm with a 1 cm hole, 5 mm thick: its top, then the floor
+        // through the hole (a miss), and a ray grazing through the hole onto the inner wall.
+        let ring = Cuboid { hl: 0.02, hw: 0.02, h1: 0.005, shape: Shape::Ring { inner: 0.01 }, ..cyl };
+        let (z, n) = ring.hit(0.015 / 0.695, 0.0, 0.7).unwrap();
+        assert!((z - 0.695).abs() < 1e-12 && n[2] == 1.0);
+        assert!(ring.hit(0.0, 0.0, 0.7).is_none());
+        let (z, n) = ring.hit(0.00995 / 0.695, 0.0, 0.7).unwrap();
+        assert!(z > 0.695 && z < 0.7 && n[0] < -0.99, "{z} {n:?}");
+        assert!(ring.hit(0.03 / 0.69, 0.0, 0.7).is_none());
     }
 }

@@ -6,7 +6,7 @@ use std::f64::consts::PI;
 use rayon::prelude::*;
 
 use super::SynthParams;
-use super::geom::{dot3, norm3};
+use super::geom::dot3;
 use super::noise::value_noise;
 use super::raster::{Raster, to_units};
 use super::tote::PART0;
@@ -48,7 +48,7 @@ pub(super) fn sensor_depth(r: &Raster, p: &SynthParams, rng: &mut Xoshiro256) ->
             });
             // Steep faces (seen at a grazing angle) return little light; elsewhere sparse
             // random dropouts.
-            let view = norm3([-r.a[x], -r.b[y], 1.0]);
+            let view = r.view(i);
             let cos = dot3(r.normal[i], view);
             let p_drop = 0.005 + 0.3 * ((0.25 - cos) / 0.25).clamp(0.0, 1.0);
             let dropped = rng.chance(p_drop);

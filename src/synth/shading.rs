@@ -65,7 +65,7 @@ pub(super) fn render_ir(layout: &Layout, r: &Raster, shadow: &[bool], ao: &[f64]
         for (x, out) in row.iter_mut().enumerate() {
             let i = y * w + x;
             let m = layout.material(r.surf[i]);
-            let view = norm3([-r.a[x], -r.b[y], 1.0]);
+            let view = r.view(i);
             let cos = dot3(r.normal[i], view).max(0.0);
             let falloff = (z_ref / r.z[i]).powi(2);
             let spec = m.spec * 0.6 * cos.powi(40);
@@ -99,7 +99,7 @@ pub(super) fn render_rgb(layout: &Layout, r: &Raster, ao: &[f64], rng: &mut Xosh
             let surf = r.surf[i];
             let m = layout.material(surf);
             let n = r.normal[i];
-            let view = norm3([-r.a[x], -r.b[y], 1.0]);
+            let view = r.view(i);
             // A key light plus light from the whole room above (hemisphere), so that the
             // near-vertical tote walls are dimmer than the floor but not black.
             let key = dot3(n, light).max(0.0);

@@ -36,6 +36,8 @@ pub(super) struct Bin {
     pub(super) rim_w: f64,
     /// Depth of the table outside the tote.
     pub(super) z_table: f64,
+    /// No tote at all: the floor is a table filling the view.
+    pub(super) flat: bool,
 }
 
 impl Bin {
@@ -64,6 +66,9 @@ impl Bin {
 
     /// Casts the ray `(a·Z, b·Z, Z)`: depth, surface and up-frame normal.
     pub(super) fn cast(&self, a: f64, b: f64) -> (f64, u16, [f64; 3]) {
+        if self.flat {
+            return (self.z_floor, FLOOR, [0.0, 0.0, 1.0]);
+        }
         let zr = self.z_rim();
         let (lx, ly) = self.local(a * zr, b * zr);
         let out = (lx.abs() - self.xr).max(ly.abs() - self.yr);

@@ -77,7 +77,12 @@ def main(argv=None):
     ap.add_argument("--lr-min", type=float, default=5e-5, help="cosine decay of the learning rate down to this")
     ap.add_argument("--pos-weight", type=float, default=1.0,
                     help="weight of the positive class in the loss; >1 trades precision for recall at a fixed threshold")
-    ap.add_argument("--resume", type=Path, help="continue from NAME.pt (fresh Adam state); steps count on from its log")
+    ap.add_argument("--resume", type=Path,
+                    help="continue from NAME.pt; steps count on from its log NAME.log.jsonl, the Adam state comes from "
+                         "NAME.opt.pt when there is one (a periodic checkpoint), else restarts")
+    ap.add_argument("--checkpoint-every", type=int, default=100,
+                    help="every N steps write OUT.ckpt.pt, OUT.ckpt.opt.pt and OUT.ckpt.log.jsonl, so that a run "
+                         "killed at any point resumes with --resume OUT.ckpt.pt (0: only at the end)")
     args = ap.parse_args(argv)
 
     torch.set_num_threads(args.threads)
@@ -96,6 +101,10 @@ def main(argv=None):
         first_step = history_before[-1]["step"] + 1
         seconds_before = history_before[-1]["seconds"]
     opt = torch.optim.Adam(net.parameters(), lr=args.lr, betas=(0.9, 0.999), eps=1e-8)
+    resumed_adam = False
+    if args.resume and args.resume.with_suffix(".opt.pt").exists():
+        opt.load_state_dict(torch.load(args.resume.with_suffix(".opt.pt"), weights_only=True))
+        resumed_adam = True
     # A positive weight w moves the loss optimum from p to w·p / (w·p + 1 − p): the same ranking, surer positives.
     loss_fn = nn.CrossEntropyLoss(weight=torch.tensor([1.0, args.pos_weight]))
     val_idx = torch.randperm(len(val), generator=torch.Generator().manual_seed(99))[: args.val_poses]
@@ -142,6 +151,8 @@ def main(argv=None):
         log.write(json.dumps(rec) + "\n")
         log.flush()
         history.append(rec)
+        if args.checkpoint_every and step % args.checkpoint_every == 0 and step != last:
+            write_checkpoint(net, opt, args.out.with_suffix(".ckpt.pt"), history_before + history)
     elapsed = time.time() - started
 
     net.eval()
@@ -176,7 +187,8 @@ def main(argv=None):
         "training": {
             "seed": args.seed,
             "steps": last,
-            "resumed": "continued at step %d from a checkpoint (Adam state restarted)" % first_step if args.resume else None,
+            "resumed": ("continued at step %d from a checkpoint (Adam state %s)"
+                        % (first_step, "restored" if resumed_adam else "restarted")) if args.resume else None,
             "batch": args.batch,
             "optimiser": f"Adam lr {args.lr} with cosine decay to {args.lr_min}, betas 0.9/0.999, eps 1e-8",
             "loss": f"cross-entropy, positive class weight {args.pos_weight}",
@@ -190,6 +202,21 @@ def main(argv=None):
     }
     args.out.with_suffix(".json").write_text(json.dumps(card, indent=2) + "\n")
     print(json.dumps(final))
+
+
+def write_checkpoint(net, opt, path: Path, history) -> None:
+    """Weights, Adam state and the log so far, each written to a temporary file and renamed, so that a run
+    killed mid-write leaves the previous checkpoint whole."""
+    was_training = net.training
+    for target, write in [
+        (path, lambda p: save_checkpoint(net, p)),
+        (path.with_suffix(".opt.pt"), lambda p: torch.save(opt.state_dict(), p)),
+        (path.with_suffix(".log.jsonl"), lambda p: Path(p).write_text("".join(json.dumps(r) + "\n" for r in history))),
+    ]:
+        tmp = target.with_name(target.name + ".tmp")
+        write(tmp)
+        tmp.replace(target)
+    net.train(was_training)
 
 
 if __name__ == "__main__":

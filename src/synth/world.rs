@@ -1,0 +1,437 @@
+//! Domain randomisation: the worlds besides the classic look. A world family names the kind
+//! of parts in the bin; everything else — the camera (height, focal length, depth unit,
+//! tilt), the bin (size, wall height from none to 15 cm, slope, rim, place and turn in view),
+//! the lighting and materials (dark to bright) and the depth sensor — is drawn afresh for
+//! every scene of every family, so that a model trained across them cannot lean on one
+//! renderer's look.
+
+use std::f64::consts::PI;
+
+use super::SynthParams;
+use super::camera::Camera;
+use super::layout::{
+    Layout, Material, Piles, Placement, ToteLook, jitter_rgb, on_floor, painted, place_pieces, resting_height,
+    sample_family, sample_piles, sample_position, steel,
+};
+use super::parts::{Cuboid, LinkDims, Posture, Shape, part_boxes};
+use super::stereo::Stereo;
+use super::tote::Bin;
+use crate::rng::Xoshiro256;
+
+/// A family of synthetic worlds: which parts fill the bin.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Family {
+    /// The original look: one orange or red tote, chain links, one camera and sensor model.
+    Classic,
+    /// Chain links in randomised worlds.
+    Links,
+    /// Open rectangular frames of other sizes and proportions.
+    Frames,
+    /// Rods and bars: square bars and round rods lying on the floor.
+    Rods,
+    /// Cylinders lying on their side, and upright discs.
+    Cylinders,
+    /// Washers and rings lying flat.
+    Rings,
+    /// Thin fins standing upright, alone or on a base plate.
+    Fins,
+    /// L-brackets: a flat plate with a standing flange, or an L lying flat.
+    Brackets,
+    /// All of the above in one bin.
+    Mixed,
+}
+
+impl Family {
+    /// Every family, in a fixed order (the order the mix draws from).
+    pub const ALL: [Family; 9] = [
+        Family::Classic,
+        Family::Links,
+        Family::Frames,
+        Family::Rods,
+        Family::Cylinders,
+        Family::Rings,
+        Family::Fins,
+        Family::Brackets,
+        Family::Mixed,
+    ];
+
+    /// The family's name (lower case, as on the command line and in a scene's `.json`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Family::Classic => "classic",
+            Family::Links => "links",
+            Family::Frames => "frames",
+            Family::Rods => "rods",
+            Family::Cylinders => "cylinders",
+            Family::Rings => "rings",
+            Family::Fins => "fins",
+            Family::Brackets => "brackets",
+            Family::Mixed => "mixed",
+        }
+    }
+
+    /// The family named `name`, if any.
+    pub fn from_name(name: &str) -> Option<Family> {
+        Family::ALL.into_iter().find(|f| f.name() == name)
+    }
+}
+
+impl std::fmt::Display for Family {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A sampled world: camera, depth unit, the scene's layout and its depth sensor.
+pub(super) struct World {
+    /// The camera.
+    pub(super) camera: Camera,
+    /// Metres per depth unit.
+    pub(super) depth_scale: f64,
+    /// The tote and the parts.
+    pub(super) layout: Layout,
+    /// The depth sensor.
+    pub(super) sensor: Stereo,
+}
+
+/// Samples a world of `family` (not [`Family::Classic`], which has its own sampler).
+pub(super) fn sample_world(rng: &mut Xoshiro256, p: &SynthParams, family: Family) -> World {
+    let (w, h) = (p.width as usize, p.height as usize);
+    // The camera: 0.4–1.0 m above the floor, fx 380–650, a little tilt.
+    let height = rng.range(0.4, 1.0);
+    let fx = rng.range(380.0, 650.0) * p.width as f64 / 640.0;
+    let depth_scale = if rng.chance(0.5) { 0.001 } else { 0.0001 };
+    let tilt = rng.range(0.0, 6.0).to_radians();
+    let camera = Camera::tilted(w, h, fx, tilt, rng.range(0.0, 2.0 * PI));
+    let bin = sample_bin(rng, height, fx, w, h);
+    let tote = sample_tote_look(rng, bin.flat);
+    let sensor = Stereo::sample(rng);
+    let protos: Vec<Proto> = (0..rng.int(1, 3)).map(|_| sample_proto(rng, family)).collect();
+    let lot = lot_material(rng);
+    let strays = rng.range(0.0, 0.4);
+    let distractors = rng.range(0.0, 0.2);
+    let touching = rng.range(0.0, 0.4);
+    let n_parts = rng.int(p.parts.0, p.parts.1.max(p.parts.0));
+    let piles = sample_piles(rng, &bin);
+    // Parts may stand a little above a shallow tote's rim, never absurdly.
+    let cap = (bin.rim_height - 0.005).max(0.08);
+
+    let mut cuboids: Vec<Cuboid> = Vec::new();
+    let mut materials = Vec::new();
+    for _ in 0..n_parts {
+        let proto = if rng.chance(distractors) { big_block(rng) } else { protos[rng.int(0, protos.len() - 1)] };
+        let proto = proto.varied(rng);
+        let material = if rng.chance(strays) { world_material(rng) } else { lot };
+        let part = materials.len();
+        let near = (!cuboids.is_empty() && rng.chance(touching)).then(|| cuboids[rng.int(0, cuboids.len() - 1)]);
+        if let Some(boxes) = place(rng, &bin, &piles, &cuboids, &proto, part, cap, near) {
+            cuboids.extend(boxes);
+        }
+        materials.push(material);
+    }
+    let layout = Layout { bin, cuboids, materials, tote, texture_seed: rng.next_u64() };
+    World { camera, depth_scale, layout, sensor }
+}
+
+/// The bin: floor size, walls from none (a flat table) to 15 cm, slope, rim, place and turn.
+fn sample_bin(rng: &mut Xoshiro256, z_floor: f64, fx: f64, w: usize, h: usize) -> Bin {
+    // Half the view at the floor, so that bins are sized and placed relative to what is seen.
+    let (vx, vy) = (w as f64 / 2.0 * z_floor / fx, h as f64 / 2.0 * z_floor / fx);
+    let flat = rng.chance(0.15);
+    let xf = vx * rng.range(0.45, 1.3);
+    let yf = (vy * rng.range(0.45, 1.3)).min(xf * 1.2);
+    let rim_height = if flat { 0.0 } else { rng.range(0.03, 0.15) };
+    let run = rng.range(0.002, 0.05);
+    let yaw = if rng.chance(0.5) { rng.range(-8.0, 8.0) } else { rng.range(-45.0, 45.0) }.to_radians();
+    Bin {
+        z_floor,
+        rim_height,
+        ox: rng.range(-0.25, 0.25) * vx,
+        oy: rng.range(-0.25, 0.25) * vy,
+        c: yaw.cos(),
+        s: yaw.sin(),
+        xf,
+        yf,
+        xr: xf + run,
+        yr: yf + run,
+        rim_w: rng.range(0.003, 0.04),
+        z_table: z_floor + rng.range(0.0, 0.05),
+        flat,
+    }
+}
+
+/// Tote colours seen in plants: blue, grey, black, green, orange, red, yellow.
+const TOTE_COLOURS: [[f64; 3]; 7] = [
+    [0.15, 0.3, 0.62],
+    [0.45, 0.45, 0.47],
+    [0.08, 0.08, 0.09],
+    [0.2, 0.45, 0.25],
+    [0.88, 0.42, 0.12],
+    [0.72, 0.14, 0.11],
+    [0.85, 0.7, 0.1],
+];
+
+/// The tote's and the table's appearance: any colour, IR albedo from dark to bright.
+fn sample_tote_look(rng: &mut Xoshiro256, flat: bool) -> ToteLook {
+    let base = TOTE_COLOURS[rng.int(0, TOTE_COLOURS.len() - 1)];
+    let rgb = jitter_rgb(rng, base, 0.1);
+    let luma = (rgb[0] + rgb[1] + rgb[2]) / 3.0;
+    let floor = Material {
+        ir: (0.15 + 0.9 * luma + rng.range(-0.15, 0.2)).clamp(0.06, 0.9),
+        rgb,
+        spec: rng.range(0.0, 0.15),
+        texture: rng.range(0.03, 0.2),
+    };
+    let wall = Material { ir: floor.ir * rng.range(0.9, 1.05), rgb: rgb.map(|v| v * 0.95), ..floor };
+    let rim = Material { ir: (floor.ir * 1.05).min(0.95), ..floor };
+    let table_rgb = [[0.42, 0.42, 0.44], [0.55, 0.42, 0.28], [0.8, 0.8, 0.78], [0.2, 0.2, 0.22]][rng.int(0, 3)];
+    let table = Material {
+        ir: rng.range(0.2, 0.8),
+        rgb: jitter_rgb(rng, table_rgb, 0.1),
+        spec: rng.range(0.0, 0.1),
+        texture: rng.range(0.05, 0.25),
+    };
+    // On a flat table the parts lie on the table itself.
+    let floor = if flat { table } else { floor };
+    ToteLook { floor, wall, rim, table }
+}
+
+/// A part's finish, from black rubber to white plastic: steel, painted, black, bright,
+/// aluminium.
+fn world_material(rng: &mut Xoshiro256) -> Material {
+    match rng.unit() {
+        r if r < 0.3 => steel(rng),
+        r if r < 0.5 => painted(rng),
+        r if r < 0.65 => {
+            let g = rng.range(0.04, 0.12);
+            Material { ir: rng.range(0.02, 0.08), rgb: [g, g, g * 1.05], spec: rng.range(0.0, 0.1), texture: 0.03 }
+        }
+        r if r < 0.85 => {
+            let base = [[0.92, 0.92, 0.9], [0.95, 0.8, 0.2], [0.3, 0.6, 0.9], [0.9, 0.35, 0.2]][rng.int(0, 3)];
+            Material {
+                ir: rng.range(0.6, 0.95),
+                rgb: jitter_rgb(rng, base, 0.06),
+                spec: rng.range(0.05, 0.2),
+                texture: 0.03,
+            }
+        }
+        _ => {
+            let g = rng.range(0.6, 0.8);
+            Material { ir: rng.range(0.35, 0.6), rgb: [g, g, g * 1.02], spec: rng.range(0.3, 0.6), texture: 0.04 }
+        }
+    }
+}
+
+/// The lot's finish: most parts of a bin share it.
+fn lot_material(rng: &mut Xoshiro256) -> Material {
+    world_material(rng)
+}
+
+/// A part prototype: its solids in its own frame (x along its length), whether it stands
+/// (and topples flat onto a pile), and what it is when toppled.
+#[derive(Debug, Clone, Copy)]
+struct Proto {
+    kind: Kind,
+}
+
+/// The kinds of part, with their dimensions in metres.
+#[derive(Debug, Clone, Copy)]
+enum Kind {
+    /// A chain link or frame in a posture.
+    Link(LinkDims, Posture),
+    /// A square bar: length, width, height.
+    Bar(f64, f64, f64),
+    /// A round rod or cylinder lying on its side: length, radius.
+    Cylinder(f64, f64),
+    /// An upright ring or disc: outer radius, inner radius (0: a disc), height.
+    Ring(f64, f64, f64),
+    /// A standing fin: length, thickness, height, and its base plate (width, thickness) if any.
+    Fin(f64, f64, f64, Option<(f64, f64)>),
+    /// An L-bracket: a flat plate (length, width, thickness) with a flange of that height
+    /// standing along one long edge.
+    Bracket(f64, f64, f64, f64),
+    /// An L lying flat: arm lengths, bar width, thickness.
+    FlatL(f64, f64, f64, f64),
+    /// A plain block: length, width, height.
+    Block(f64, f64, f64),
+}
+
+impl Proto {
+    /// The prototype with every dimension varied by up to ±3 % (one lot is not identical).
+    fn varied(self, rng: &mut Xoshiro256) -> Proto {
+        let mut v = |x: f64| x * rng.range(0.97, 1.03);
+        let kind = match self.kind {
+            Kind::Link(d, p) => Kind::Link(
+                LinkDims { length: v(d.length), width: v(d.width), bar: v(d.bar), thickness: v(d.thickness) },
+                p,
+            ),
+            Kind::Bar(l, w, h) => Kind::Bar(v(l), v(w), v(h)),
+            Kind::Cylinder(l, r) => Kind::Cylinder(v(l), v(r)),
+            Kind::Ring(r, i, h) => Kind::Ring(v(r), v(i), v(h)),
+            Kind::Fin(l, t, h, base) => Kind::Fin(v(l), v(t), v(h), base.map(|(bw, bt)| (v(bw), v(bt)))),
+            Kind::Bracket(l, w, t, h) => Kind::Bracket(v(l), v(w), v(t), v(h)),
+            Kind::FlatL(a, b, w, t) => Kind::FlatL(v(a), v(b), v(w), v(t)),
+            Kind::Block(l, w, h) => Kind::Block(v(l), v(w), v(h)),
+        };
+        Proto { kind }
+    }
+
+    /// Whether the part stands on an edge (and so only stands on the floor).
+    fn stands(&self) -> bool {
+        matches!(self.kind, Kind::Link(_, Posture::Side | Posture::End) | Kind::Fin(..) | Kind::Bracket(..))
+    }
+
+    /// The part lying flat, as it falls onto a pile.
+    fn toppled(&self) -> Proto {
+        let kind = match self.kind {
+            Kind::Link(d, Posture::Side | Posture::End) => Kind::Link(d, Posture::Flat),
+            Kind::Fin(l, t, h, None) => Kind::Block(l, h, t),
+            Kind::Fin(l, _, _, Some((bw, bt))) => Kind::Block(l, bw, bt),
+            Kind::Bracket(l, w, t, h) => Kind::Block(l, w + h, t),
+            k => k,
+        };
+        Proto { kind }
+    }
+
+    /// The solids `(cx, cy, half_x, half_y, h0, h1)` and shapes in the part's frame.
+    fn pieces(&self) -> Vec<([f64; 6], Shape)> {
+        let boxed = |v: Vec<[f64; 6]>| v.into_iter().map(|b| (b, Shape::Box)).collect();
+        match self.kind {
+            Kind::Link(d, posture) => boxed(part_boxes(posture, d, 0.0)),
+            Kind::Bar(l, w, h) => boxed(vec![[0.0, 0.0, l / 2.0, w / 2.0, 0.0, h]]),
+            Kind::Block(l, w, h) => boxed(vec![[0.0, 0.0, l / 2.0, w / 2.0, 0.0, h]]),
+            Kind::Cylinder(l, r) => vec![([0.0, 0.0, l / 2.0, r, 0.0, 2.0 * r], Shape::Cylinder)],
+            Kind::Ring(r, inner, h) => vec![([0.0, 0.0, r, r, 0.0, h], Shape::Ring { inner })],
+            Kind::Fin(l, t, h, None) => boxed(vec![[0.0, 0.0, l / 2.0, t / 2.0, 0.0, h]]),
+            Kind::Fin(l, t, h, Some((bw, bt))) => {
+                boxed(vec![[0.0, 0.0, l / 2.0, bw / 2.0, 0.0, bt], [0.0, 0.0, l / 2.0, t / 2.0, bt, bt + h]])
+            }
+            Kind::Bracket(l, w, t, h) => {
+                boxed(vec![[0.0, 0.0, l / 2.0, w / 2.0, 0.0, t], [0.0, w / 2.0 - t / 2.0, l / 2.0, t / 2.0, t, t + h]])
+            }
+            Kind::FlatL(a, b, w, t) => boxed(vec![
+                [a / 2.0 - w / 2.0, 0.0, a / 2.0, w / 2.0, 0.0, t],
+                [0.0, b / 2.0 - w / 2.0, w / 2.0, b / 2.0 - w / 2.0, 0.0, t],
+            ]),
+        }
+    }
+}
+
+/// A block too large for the gripper: a distractor in every family.
+fn big_block(rng: &mut Xoshiro256) -> Proto {
+    Proto { kind: Kind::Block(rng.range(0.04, 0.12), rng.range(0.03, 0.08), rng.range(0.02, 0.07)) }
+}
+
+/// One prototype of `family`'s parts.
+fn sample_proto(rng: &mut Xoshiro256, family: Family) -> Proto {
+    let family = if family == Family::Mixed { Family::ALL[rng.int(1, 7)] } else { family };
+    let kind = match family {
+        Family::Classic | Family::Links | Family::Mixed => {
+            let posture = match rng.unit() {
+                r if r < 0.65 => Posture::Flat,
+                r if r < 0.88 => Posture::Side,
+                _ => Posture::End,
+            };
+            Kind::Link(sample_family(rng), posture)
+        }
+        Family::Frames => {
+            let length = rng.range(0.04, 0.12);
+            let width = rng.range(0.025, length.min(0.09));
+            let bar = rng.range(0.003, 0.012).min(width / 3.0);
+            let posture = if rng.chance(0.85) { Posture::Flat } else { Posture::Side };
+            Kind::Link(LinkDims { length, width, bar, thickness: rng.range(0.004, 0.025) }, posture)
+        }
+        Family::Rods => {
+            if rng.chance(0.5) {
+                Kind::Bar(rng.range(0.04, 0.16), rng.range(0.004, 0.018), rng.range(0.004, 0.018))
+            } else {
+                Kind::Cylinder(rng.range(0.04, 0.16), rng.range(0.002, 0.009))
+            }
+        }
+        // Radii skew small, so that some cylinders fit between the plates and many do not.
+        Family::Cylinders => {
+            if rng.chance(0.7) {
+                Kind::Cylinder(rng.range(0.015, 0.12), 0.004 + 0.022 * rng.unit().powi(2))
+            } else {
+                Kind::Ring(0.004 + 0.02 * rng.unit().powi(2), 0.0, rng.range(0.008, 0.04))
+            }
+        }
+        // From thin washers to bushings: a plate fits into the wider holes.
+        Family::Rings => {
+            let r = rng.range(0.008, 0.04);
+            let wall = rng.range(0.002, 0.012).min(0.6 * r);
+            Kind::Ring(r, r - wall, rng.range(0.002, 0.025))
+        }
+        Family::Fins => {
+            let base = rng.chance(0.5).then(|| (rng.range(0.02, 0.05), rng.range(0.003, 0.01)));
+            Kind::Fin(rng.range(0.02, 0.08), rng.range(0.0015, 0.006), rng.range(0.012, 0.05), base)
+        }
+        Family::Brackets => {
+            let t = rng.range(0.002, 0.008);
+            if rng.chance(0.6) {
+                Kind::Bracket(rng.range(0.02, 0.08), rng.range(0.015, 0.05), t, rng.range(0.012, 0.05))
+            } else {
+                Kind::FlatL(
+                    rng.range(0.03, 0.09),
+                    rng.range(0.03, 0.09),
+                    rng.range(0.008, 0.025),
+                    rng.range(0.003, 0.014),
+                )
+            }
+        }
+    };
+    Proto { kind }
+}
+
+/// Drops a part into the bin: up to 30 tries at a random place (beside `near`, when given,
+/// so that parts touch) and yaw where it lies wholly on the floor, rests on the highest solid
+/// under it and stays below `cap`. Standing parts topple flat onto anything but the floor.
+#[allow(clippy::too_many_arguments)]
+fn place(
+    rng: &mut Xoshiro256,
+    bin: &Bin,
+    piles: &Piles,
+    placed: &[Cuboid],
+    proto: &Proto,
+    part: usize,
+    cap: f64,
+    near: Option<Cuboid>,
+) -> Option<Vec<Cuboid>> {
+    for _try in 0..30 {
+        let (px, py) = match near {
+            Some(o) => {
+                // Beside another part: its centre in the bin frame, pushed out along a random
+                // direction by about both parts' half sizes.
+                let (lx, ly) = bin.local(o.x, o.y);
+                let dir = rng.range(0.0, 2.0 * PI);
+                let reach = o.hl.max(o.hw) + rng.range(0.005, 0.03);
+                (lx + reach * dir.cos(), ly + reach * dir.sin())
+            }
+            None => sample_position(rng, bin, piles),
+        };
+        let yaw = rng.range(0.0, 2.0 * PI);
+        let at = Placement { px, py, c: yaw.cos(), s: yaw.sin() };
+        let boxes = place_pieces(bin, &proto.pieces(), at, part);
+        if !on_floor(bin, &boxes) {
+            continue;
+        }
+        let rest = resting_height(&boxes, placed);
+        let (mut boxes, rest) = if rest > 0.0 && proto.stands() {
+            let flat = place_pieces(bin, &proto.toppled().pieces(), at, part);
+            let rest = resting_height(&flat, placed);
+            (flat, rest)
+        } else {
+            (boxes, rest)
+        };
+        let top = boxes.iter().map(|b| b.h1).fold(0.0, f64::max);
+        if rest + top > cap {
+            continue;
+        }
+        for b in &mut boxes {
+            b.h0 += rest;
+            b.h1 += rest;
+        }
+        return Some(boxes);
+    }
+    None
+}
