@@ -33,6 +33,39 @@ impl Channel {
     }
 }
 
+/// How a patch's depth channel is scaled to [0, 255] (the model card's `depth_normalisation`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum DepthNorm {
+    /// SPEC §5: the patch's own min and max of valid readings to 0–255 (near bright). Heights
+    /// are lost: a 5 mm step and a 60 mm one look alike, and a flat floor's noise fills the range.
+    #[default]
+    MinMax,
+    /// Metric and relative: `128 + 127·(z_ref − z)/RELATIVE_SPAN_M`, clipped to 1–255, where
+    /// `z_ref` is the median reading within 2 px of the crop centre. The same height above or
+    /// below the centre gives the same value whatever the camera, its distance and its depth
+    /// unit — what the exact ground truth (SPEC §3) depends on.
+    Relative,
+}
+
+/// The depth span either side of the crop centre that [`DepthNorm::Relative`] maps to 1–255:
+/// 40 mm, four times the gripper's ε (10 mm) and more than the tallest graspable part.
+pub const RELATIVE_SPAN_M: f64 = 0.04;
+
+impl DepthNorm {
+    /// The name in a model card (`min-max`, `relative-40mm`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::MinMax => "min-max",
+            Self::Relative => "relative-40mm",
+        }
+    }
+
+    /// The normalisation a card names; a card without the field is SPEC §5's min-max.
+    pub fn from_name(name: &str) -> Option<Self> {
+        [Self::MinMax, Self::Relative].into_iter().find(|n| n.name() == name)
+    }
+}
+
 /// Why a patch could not be cut.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum PatchError {
@@ -76,10 +109,16 @@ impl Shot<'_> {
         Ok(Crop::inside(x, y, side, self.depth.width, self.depth.height))
     }
 
-    /// The network input of `crop`: `channels` in order, `INPUT_SIZE`² values each, flat.
+    /// The network input of `crop`: `channels` in order, `INPUT_SIZE`² values each, flat,
+    /// depth min-max normalised (SPEC §5).
     pub fn patch(&self, crop: &Crop, channels: &[Channel]) -> Result<Vec<f32>, PatchError> {
+        self.patch_as(crop, channels, DepthNorm::MinMax)
+    }
+
+    /// [`Shot::patch`] with the depth normalised as `norm`.
+    pub fn patch_as(&self, crop: &Crop, channels: &[Channel], norm: DepthNorm) -> Result<Vec<f32>, PatchError> {
         let ir = if channels.contains(&Channel::Ir) { Some(self.ir.ok_or(PatchError::NoIr)?) } else { None };
-        let cut = extract(self.depth, ir, crop);
+        let cut = extract_as(self.depth, ir, crop, norm);
         // `extract` gives IR (when asked) then depth.
         let (ir_ch, depth_ch) = match cut.as_slice() {
             [ir, depth] => (Some(ir), depth),
@@ -275,14 +314,20 @@ fn normalise(values: &[Option<f32>], near_high: bool) -> Vec<f32> {
 /// Crops one channel and resizes it bilinearly to `INPUT_SIZE`², values in [0, 255] rounded to
 /// whole numbers (what the dataset stores as `u8`, so serving sees exactly what training saw).
 /// `at(x, y)` reads a pixel; only the crop's window is read.
-fn resample(at: impl Fn(usize, usize) -> Option<f32>, w: u32, h: u32, crop: &Crop, near_high: bool) -> Vec<f32> {
+fn resample(
+    at: impl Fn(usize, usize) -> Option<f32>,
+    w: u32,
+    h: u32,
+    crop: &Crop,
+    normalise: impl Fn(&[Option<f32>]) -> Vec<f32>,
+) -> Vec<f32> {
     let (x0, y0, x1, y1) = window(crop, w, h);
     let (ww, wh) = (x1 - x0 + 1, y1 - y0 + 1);
     let mut win = Vec::with_capacity(ww * wh);
     for y in y0..=y1 {
         win.extend((x0..=x1).map(|x| at(x, y)));
     }
-    let norm = normalise(&win, near_high);
+    let norm = normalise(&win);
     // The sample position of output (u, v) is separable: x depends on u only, y on v only.
     let xs: Vec<Tap> = (0..INPUT_SIZE).map(|u| tap(crop.to_image(u as f64, 0.0).0 - x0 as f64, ww)).collect();
     let ys: Vec<Tap> = (0..INPUT_SIZE).map(|v| tap(crop.to_image(0.0, v as f64).1 - y0 as f64, wh)).collect();
@@ -316,18 +361,68 @@ fn resample(at: impl Fn(usize, usize) -> Option<f32>, w: u32, h: u32, crop: &Cro
 /// The network's channels for one crop, each `INPUT_SIZE`² values in [0, 255], row-major:
 /// IR first (when given), then depth — normalised per patch, depth near = bright, no reading = 0.
 pub fn extract(depth: &DepthImage, ir: Option<&IrImage>, crop: &Crop) -> Vec<Vec<f32>> {
+    extract_as(depth, ir, crop, DepthNorm::MinMax)
+}
+
+/// [`extract`] with the depth normalised as `norm` (IR is always min-max).
+pub fn extract_as(depth: &DepthImage, ir: Option<&IrImage>, crop: &Crop, norm: DepthNorm) -> Vec<Vec<f32>> {
     let mut channels = Vec::with_capacity(2);
     if let Some(ir) = ir {
         let w = ir.width as usize;
-        channels.push(resample(|x, y| Some(ir.data[y * w + x] as f32), ir.width, ir.height, crop, false));
+        let at = |x: usize, y: usize| Some(ir.data[y * w + x] as f32);
+        channels.push(resample(at, ir.width, ir.height, crop, |v| normalise(v, false)));
     }
     let w = depth.width as usize;
     let at = |x: usize, y: usize| {
         let u = depth.units[y * w + x];
         (u != 0).then_some(u as f32)
     };
-    channels.push(resample(at, depth.width, depth.height, crop, true));
+    let cut = match norm {
+        DepthNorm::MinMax => resample(at, depth.width, depth.height, crop, |v| normalise(v, true)),
+        DepthNorm::Relative => {
+            // Depth units per 127 levels; `None` (no reading at all) leaves every value a hole.
+            let span = (RELATIVE_SPAN_M / depth.scale) as f32;
+            let reference = reference_units(depth, crop.cx, crop.cy);
+            let relative = |v: &[Option<f32>]| -> Vec<f32> {
+                v.iter()
+                    .map(|u| match (u, reference) {
+                        (Some(u), Some(r)) => (128.0 + 127.0 * (r - u) / span).clamp(1.0, 255.0),
+                        _ => 0.0,
+                    })
+                    .collect()
+            };
+            resample(at, depth.width, depth.height, crop, relative)
+        }
+    };
+    channels.push(cut);
     channels
+}
+
+/// The median reading (in units) within 2 px of `(x, y)`, the window widened by 2 px until it
+/// holds one: robust to the flying pixels and holes a crop centre may sit on.
+fn reference_units(depth: &DepthImage, x: f64, y: f64) -> Option<f32> {
+    let (w, h) = (depth.width as i64, depth.height as i64);
+    let (xi, yi) = ((x.round() as i64).clamp(0, w - 1), (y.round() as i64).clamp(0, h - 1));
+    let mut r = 2i64;
+    loop {
+        let mut vals: Vec<u16> = Vec::new();
+        for yy in (yi - r).max(0)..=(yi + r).min(h - 1) {
+            for xx in (xi - r).max(0)..=(xi + r).min(w - 1) {
+                let u = depth.units[(yy * w + xx) as usize];
+                if u != 0 {
+                    vals.push(u);
+                }
+            }
+        }
+        if !vals.is_empty() {
+            let mid = vals.len() / 2;
+            return Some(*vals.select_nth_unstable(mid).1 as f32);
+        }
+        if r > w.max(h) {
+            return None;
+        }
+        r += 2;
+    }
 }
 
 #[cfg(test)]
@@ -409,6 +504,40 @@ mod tests {
         assert!((at(&ch[1], 100.0, 80.0) - 255.0).abs() < 1e-3, "near is bright");
         assert!(at(&ch[1], 80.0, 60.0).abs() < 1e-3);
         assert!(ch.iter().all(|c| c.len() == INPUT_SIZE * INPUT_SIZE && c.iter().all(|v| (0.0..=255.0).contains(v))));
+    }
+
+    #[test]
+    fn relative_depth_is_metric_whatever_the_unit() {
+        // A floor 0.7 m away with a block 20 mm high at (100, 80) and a hole, in millimetre
+        // and in 0.1 mm units: the same patch, the block 20/40 of the half-range above the floor.
+        let (w, h) = (200u32, 160u32);
+        let scene = |per_mm: u16| {
+            let mut units = vec![700 * per_mm; (w * h) as usize];
+            for y in 60..100 {
+                for x in 80..121 {
+                    units[(y * w + x) as usize] = 680 * per_mm;
+                }
+            }
+            for y in 68..73 {
+                for x in 88..93 {
+                    units[(y * w + x) as usize] = 0;
+                }
+            }
+            DepthImage::new(w, h, units, 0.001 / per_mm as f64)
+        };
+        let crop = Crop::inside(100.0, 80.0, 100.0, w, h);
+        let mm = extract_as(&scene(1), None, &crop, DepthNorm::Relative);
+        let tenth = extract_as(&scene(10), None, &crop, DepthNorm::Relative);
+        assert_eq!(mm, tenth);
+        let at = |x: f64, y: f64| {
+            let (u, v) = crop.to_patch(x, y);
+            mm[0][v.round() as usize * INPUT_SIZE + u.round() as usize]
+        };
+        // The crop centre is on the block: the block is 128, the floor 20 mm lower.
+        assert_eq!(at(100.0, 80.0), 128.0);
+        assert_eq!(at(60.0, 40.0), (128.0f32 - 127.0 * 0.5).round());
+        assert_eq!(at(90.0, 70.0), 0.0, "no reading");
+        assert_eq!(DepthNorm::from_name(DepthNorm::Relative.name()), Some(DepthNorm::Relative));
     }
 
     /// One bilinear sample per output pixel: the definition `resample`'s two passes must equal.

@@ -25,7 +25,7 @@ pub enum ScoringError {
 
 /// The network input of `crop` for `model`.
 pub fn patch_for(model: &Model, shot: &Shot, crop: &Crop) -> Result<Vec<f32>, PatchError> {
-    shot.patch(crop, &model.channels)
+    shot.patch_as(crop, &model.channels, model.depth_norm)
 }
 
 /// Success probabilities of `poses` on `shot`, in the poses' order.

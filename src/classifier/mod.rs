@@ -18,7 +18,7 @@ use tract_onnx::prelude::*;
 
 pub use onnx::FIXED_POSE_COUNTS;
 
-use crate::patch::{Channel, INPUT_SIZE};
+use crate::patch::{Channel, DepthNorm, INPUT_SIZE};
 
 /// The models folder unless told otherwise.
 pub const DEFAULT_MODELS_DIR: &str = "./models";
@@ -117,6 +117,9 @@ pub struct Model {
     pub card: serde_json::Value,
     /// Input channels in order, e.g. IR then depth.
     pub channels: Vec<Channel>,
+    /// How its patches' depth is normalised (the card's `depth_normalisation`; min-max, SPEC
+    /// §5, when the card does not say).
+    pub depth_norm: DepthNorm,
     plans: onnx::Plans,
 }
 
@@ -145,9 +148,14 @@ impl Model {
             Some(c) if !c.is_empty() => c,
             _ => return Err(card_err(format!("channels {names:?} must be ir and/or depth"))),
         };
+        let depth_norm = match card.get("depth_normalisation").and_then(|v| v.as_str()) {
+            None => DepthNorm::MinMax,
+            Some(n) => DepthNorm::from_name(n)
+                .ok_or_else(|| card_err(format!("depth_normalisation {n:?} must be min-max or relative-40mm")))?,
+        };
         let plans = onnx::Plans::load(onnx, channels.len())
             .map_err(|detail| ClassifierError::Load { name: name.clone(), detail })?;
-        Ok(Self { name, card, channels, plans })
+        Ok(Self { name, card, channels, depth_norm, plans })
     }
 
     /// Whether the model reads the IR channel.

@@ -172,6 +172,7 @@ def main(argv=None):
         "outputs": {"success": "float32 [P, N]: success probability"},
         "input_size": 224,
         "normalisation": index["normalisation"],
+        "depth_normalisation": index.get("depth_normalisation", "min-max"),
         "pose_encoding": "inside the model: x/224 - 0.5, y/224 - 0.5, cos 2theta, sin 2theta, and 49 Gaussian bumps b_k(x, y) on a 7x7 grid (sigma 32 px) with b_k, b_k cos 2theta, b_k sin 2theta",
         "architecture": {"trunk_widths": net.widths, "hidden": net.hidden, "spec": "SPEC §6"},
         "gripper": index["gripper"],
