@@ -9,16 +9,35 @@
 //! - `poses.npy` float32 `[M, 3]` (x, y in patch pixels, θ radians), `pose_patch.npy` int64 `[M]`
 //!   (row in `patches.npy`), `pose_success.npy` uint8 `[M]` (1 = positive pose).
 //!
-//! With `background > 0`, each training scene that has a noise-free depth (synthetic scenes)
-//! also gets that many *background patches* (`patch_class` 2, label corners all 0): a crop
-//! centred anywhere in the image, sized from the depth there (SPEC §5), with poses anywhere in
-//! the patch classed by the exact ground truth (SPEC §3) on the noise-free depth. SPEC §5 only
-//! ever shows the network patches around labels, so it has never seen the floor and the bin
-//! walls that multigrasp (SPEC §8) sweeps over. A pose inside one of the scene's labels keeps
-//! the label's class (SPEC §5's rule, so the two kinds of patch never disagree); any other pose
-//! is positive iff the exact ground truth is positive within 2 px and 10° of it (the tolerance
-//! of multigrasp's quality measure). Validation stays pure SPEC §5, so the thesis's tables keep
-//! their meaning.
+//! - `pose_kind.npy` uint8 `[M]`: how the pose was drawn ([`PoseKind`]: 0 the label's grid,
+//!   1 uniform over the patch, 2 a SPEC §3 positive of the noise-free depth, 3 a hard negative
+//!   beside one).
+//!
+//! **Label rules** ([`LabelRule`]). On a scene with a noise-free depth (synthetic), the default
+//! [`LabelRule::Exact`] classes *every* pose by exact geometry (`exact`, SPEC §3): positive iff a
+//! SPEC §3 positive pose of the noise-free depth lies within the tolerance (default the
+//! evaluation's 2 px / 10°). The ±π/12 label rule of SPEC §5 calls about 8 % of its positives
+//! wrongly. Each patch then holds half its poses from where SPEC §5 puts them (the label's grid,
+//! or uniform over a background patch), a quarter drawn from the SPEC §3 positives inside the
+//! patch, and a quarter of hard negatives beside them (moved up to 6 px, turned up to 30°,
+//! negative); a patch without a graspable pixel fills up with uniform poses. Scenes without a
+//! noise-free depth (labelled by people) always keep SPEC §5's rule. [`LabelRule::Spec5`] is the
+//! export as it was: SPEC §5's rule everywhere, background patches classed as below.
+//!
+//! **Background patches** (`background > 0`): each scene that has a noise-free depth also gets
+//! that many patches (`patch_class` 2, label corners all 0) centred anywhere in the image,
+//! sized from the depth there (SPEC §5): SPEC §5 only ever shows the network patches around
+//! labels, so it has never seen the floor and the bin walls that multigrasp (SPEC §8) sweeps
+//! over. Under [`LabelRule::Exact`] they are classed like every other pose and go to both splits,
+//! so that validation measures what training optimises (the thesis's tables come from
+//! `grasplab eval`, which cuts its own SPEC §5 patches). Under [`LabelRule::Spec5`] they go to
+//! training only, and a pose inside one of the scene's labels keeps the label's class (so the two
+//! kinds of patch never disagree); any other pose is positive iff the exact ground truth is
+//! positive within 2 px and 10° of it.
+//!
+//! **Selection** ([`Selection`]): the split is drawn over every labelled scene first, then scenes
+//! outside the selected folders are dropped, so a scene is held out or not whatever the
+//! selection (a leave-one-family-out model and the full model share their validation scenes).
 //!
 //! Each patch keeps at most `max_poses` of its label's grid poses, drawn at random (all of them
 //! for small labels): a patch is seen only a few times in training, and the full grids of large
@@ -31,6 +50,8 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 use serde_json::json;
 
+use crate::exact::{ExactError, ExactLabels, Tolerance};
+use crate::geometry::GraspPose;
 use crate::gripper::Gripper;
 use crate::ground_truth::{self, GRASPABLE_WITHIN_DEG, GRASPABLE_WITHIN_PX, graspable_near};
 use crate::imaging::{self, DepthImage};
@@ -55,8 +76,80 @@ pub struct Options {
     pub max_poses: usize,
     /// The gripper whose stroke sizes the patches.
     pub gripper: Gripper,
-    /// Background patches per training scene with a noise-free depth (module docs; 0 = SPEC §5 only).
+    /// Background patches per scene with a noise-free depth (module docs; 0 = none).
     pub background: usize,
+    /// How poses of scenes with a noise-free depth are classed.
+    pub rule: LabelRule,
+    /// The tolerance of [`LabelRule::Exact`].
+    pub tolerance: Tolerance,
+    /// Which folders' scenes are exported.
+    pub selection: Selection,
+}
+
+/// Background patches per scene with a noise-free depth unless told otherwise.
+pub const DEFAULT_BACKGROUND: usize = 40;
+
+/// How the poses of a scene with a noise-free depth are classed (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LabelRule {
+    /// Every pose by exact geometry on the noise-free depth, within the tolerance.
+    #[default]
+    Exact,
+    /// SPEC §5's ±π/12 label rule (background patches by exact geometry outside labels).
+    Spec5,
+}
+
+impl LabelRule {
+    /// The rule of a name (`exact`, `spec5`).
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "exact" => Some(Self::Exact),
+            "spec5" => Some(Self::Spec5),
+            _ => None,
+        }
+    }
+}
+
+/// Which scenes take part, by their folder in the scene tree. A name selects a folder `f` when
+/// `f` is the name, lies under it (`f` starts with `name/`), or ends in it (`…/name`, so a
+/// family's name alone selects it however it was imported).
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Selection {
+    /// Only these folders (empty: every folder).
+    pub folders: Vec<String>,
+    /// Never these folders (wins over `folders`).
+    pub exclude: Vec<String>,
+}
+
+impl Selection {
+    /// Whether `name` selects `folder` (see the type's docs).
+    pub fn names(name: &str, folder: &str) -> bool {
+        let name = name.trim_matches('/');
+        folder == name
+            || folder.strip_prefix(name).is_some_and(|rest| rest.starts_with('/'))
+            || folder.strip_suffix(name).is_some_and(|rest| rest.ends_with('/'))
+    }
+
+    /// Whether a scene in `folder` takes part.
+    pub fn admits(&self, folder: &str) -> bool {
+        (self.folders.is_empty() || self.folders.iter().any(|n| Self::names(n, folder)))
+            && !self.exclude.iter().any(|n| Self::names(n, folder))
+    }
+}
+
+/// How a pose of the export was drawn (`pose_kind.npy`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum PoseKind {
+    /// The label's grid (SPEC §5).
+    Grid = 0,
+    /// Uniform over the patch.
+    Uniform = 1,
+    /// A SPEC §3 positive of the noise-free depth inside the patch.
+    Positive = 2,
+    /// A hard negative beside such a positive.
+    Hard = 3,
 }
 
 impl Default for Options {
@@ -68,7 +161,10 @@ impl Default for Options {
             per_negative: 1,
             max_poses: 128,
             gripper: Gripper::default(),
-            background: 0,
+            background: DEFAULT_BACKGROUND,
+            rule: LabelRule::default(),
+            tolerance: Tolerance::default(),
+            selection: Selection::default(),
         }
     }
 }
@@ -87,9 +183,20 @@ pub enum DatasetError {
         /// The cause.
         source: std::io::Error,
     },
+    /// Exact labels could not be computed on a scene.
+    #[error("scene {scene}: {source}")]
+    Exact {
+        /// The scene.
+        scene: i64,
+        /// The cause.
+        source: ExactError,
+    },
     /// Nothing to export.
     #[error("the store has no labelled scene")]
     Empty,
+    /// The selection left nothing to export.
+    #[error("no labelled scene lies in the selected folders")]
+    NothingSelected,
 }
 
 /// Splits scene ids into (train, validation) by a seeded shuffle: by scene, never by patch
@@ -123,10 +230,14 @@ pub struct Sample {
     pub background: bool,
     /// The label in patch coordinates.
     pub label: crate::geometry::RotatedRect,
+    /// Where the patch was cut from the image.
+    pub crop: patch::Crop,
     /// IR then depth, `INPUT_SIZE`² each, in [0, 255].
     pub pixels: Vec<u8>,
     /// `(x, y, θ, success)`.
     pub poses: Vec<(f32, f32, f32, u8)>,
+    /// How each pose was drawn ([`PoseKind`] as u8), one per pose.
+    pub kinds: Vec<u8>,
 }
 
 /// The training samples of one label (SPEC §5): random patches sized from the depth at the
@@ -158,8 +269,10 @@ pub fn label_samples(
                 all.swap(i, j);
             }
             all.truncate(keep);
-            let poses = all.iter().map(|(p, c)| (p.x as f32, p.y as f32, p.theta as f32, u8::from(*c))).collect();
-            Sample { scene, positive, background: false, label: rect, pixels, poses }
+            let poses: Vec<_> =
+                all.iter().map(|(p, c)| (p.x as f32, p.y as f32, p.theta as f32, u8::from(*c))).collect();
+            let kinds = vec![PoseKind::Grid as u8; poses.len()];
+            Sample { scene, positive, background: false, label: rect, crop, pixels, poses, kinds }
         })
         .collect()
 }
@@ -197,7 +310,7 @@ pub fn background_class(
 /// `opts.background` patches of one scene (module docs): centres uniform over the image, each
 /// patch sized from the (noisy, as served) depth at its centre and slid inside by the cropper;
 /// `max_poses` poses uniform over the patch at angles `k·π/36` (multigrasp's angles), classed
-/// by [`background_class`].
+/// by [`background_class`] (SPEC §5's rule inside labels).
 pub fn background_samples(
     images: &SceneImages,
     clean: &DepthImage,
@@ -207,8 +320,47 @@ pub fn background_samples(
     opts: &Options,
     rng: &mut Rng,
 ) -> Vec<Sample> {
-    let (w, h) = (images.depth.width, images.depth.height);
     let gt = ground_truth::Params { gripper: opts.gripper, fx, ..Default::default() };
+    background_patches(images, fx, scene, opts, rng, |crop, rng| {
+        (0..opts.max_poses)
+            .map(|_| {
+                let (u, v) = (rng.range(0.0, INPUT_SIZE as f64 - 1.0), rng.range(0.0, INPUT_SIZE as f64 - 1.0));
+                let theta = rng.below(36) as f64 * std::f64::consts::PI / 36.0;
+                let (x, y) = crop.to_image(u, v);
+                let ok = background_class(clean, &gt, labels, x, y, theta);
+                (u as f32, v as f32, theta as f32, u8::from(ok))
+            })
+            .collect()
+    })
+}
+
+/// `opts.background` patches of one scene under [`LabelRule::Exact`]: placed as by
+/// [`background_samples`], poses drawn and classed by [`exact_poses`] (half uniform).
+pub fn exact_background_samples(
+    images: &SceneImages,
+    exact: &ExactLabels,
+    fx: f64,
+    scene: i64,
+    opts: &Options,
+    rng: &mut Rng,
+) -> Vec<Sample> {
+    let mut out = background_patches(images, fx, scene, opts, rng, |_, _| Vec::new());
+    for s in &mut out {
+        exact_poses(s, exact, opts.max_poses, rng);
+    }
+    out
+}
+
+/// Background patches with the poses `poses` draws for each crop (all [`PoseKind::Uniform`]).
+fn background_patches(
+    images: &SceneImages,
+    fx: f64,
+    scene: i64,
+    opts: &Options,
+    rng: &mut Rng,
+    mut poses: impl FnMut(&patch::Crop, &mut Rng) -> Vec<(f32, f32, f32, u8)>,
+) -> Vec<Sample> {
+    let (w, h) = (images.depth.width, images.depth.height);
     let mut out = Vec::with_capacity(opts.background.min(1024));
     // Centres on holes in the depth are skipped; a bounded number of tries keeps a scene
     // with little depth from looping.
@@ -220,19 +372,60 @@ pub fn background_samples(
         let Some(z) = patch::center_depth(&images.depth, cx, cy) else { continue };
         let crop = patch::Crop::inside(cx, cy, patch::patch_side(fx, opts.gripper.stroke, z), w, h);
         let pixels = patch_pixels(images, &crop);
-        let poses = (0..opts.max_poses)
-            .map(|_| {
-                let (u, v) = (rng.range(0.0, INPUT_SIZE as f64 - 1.0), rng.range(0.0, INPUT_SIZE as f64 - 1.0));
-                let theta = rng.below(36) as f64 * std::f64::consts::PI / 36.0;
-                let (x, y) = crop.to_image(u, v);
-                let ok = background_class(clean, &gt, labels, x, y, theta);
-                (u as f32, v as f32, theta as f32, u8::from(ok))
-            })
-            .collect();
+        let poses = poses(&crop, rng);
+        let kinds = vec![PoseKind::Uniform as u8; poses.len()];
         let label = crate::geometry::RotatedRect { points: [[0.0; 2]; 4] };
-        out.push(Sample { scene, positive: false, background: true, label, pixels, poses });
+        out.push(Sample { scene, positive: false, background: true, label, crop, pixels, poses, kinds });
     }
     out
+}
+
+/// Classes a sample's poses by exact geometry and tops them up (module docs): the first half
+/// of `max_poses` of its own poses are kept (a label's grid draw is already in random order)
+/// and re-classed; the rest alternate between SPEC §3 positives inside the patch, jittered by
+/// under half a pixel and half an angle step, and hard negatives beside them. Where the patch
+/// has no graspable pixel, or a draw fails, a uniform pose takes the place.
+pub fn exact_poses(s: &mut Sample, exact: &ExactLabels, max_poses: usize, rng: &mut Rng) {
+    let crop = s.crop;
+    let last = (INPUT_SIZE - 1) as f64;
+    let keep = s.poses.len().min(max_poses / 2);
+    s.poses.truncate(keep);
+    s.kinds.truncate(keep);
+    for p in &mut s.poses {
+        let (x, y) = crop.to_image(p.0 as f64, p.1 as f64);
+        p.3 = u8::from(exact.positive(x, y, p.2 as f64));
+    }
+    let inside = |x: f64, y: f64| {
+        let (u, v) = crop.to_patch(x, y);
+        (0.0..=last).contains(&u) && (0.0..=last).contains(&v)
+    };
+    let (x0, y0) = crop.to_image(0.0, 0.0);
+    let (x1, y1) = crop.to_image(last, last);
+    let pixels = exact.graspable_in(x0, y0, x1, y1);
+    let step = exact.angles().get(1).copied().unwrap_or(0.0);
+    for k in 0..max_poses - keep {
+        let drawn = exact.draw_positive(&pixels, rng).and_then(|p| {
+            if k % 2 == 0 {
+                let q = GraspPose::new(
+                    p.x + rng.range(-0.5, 0.5),
+                    p.y + rng.range(-0.5, 0.5),
+                    p.theta + rng.range(-0.5, 0.5) * step,
+                );
+                inside(q.x, q.y).then_some((q, PoseKind::Positive))
+            } else {
+                exact.hard_negative_beside(p, rng, &inside).map(|q| (q, PoseKind::Hard))
+            }
+        });
+        let (q, kind) = drawn.unwrap_or_else(|| {
+            let (u, v) = (rng.range(0.0, last), rng.range(0.0, last));
+            let (x, y) = crop.to_image(u, v);
+            (GraspPose::new(x, y, rng.range(0.0, std::f64::consts::PI)), PoseKind::Uniform)
+        });
+        let (u, v) = crop.to_patch(q.x, q.y);
+        let ok = exact.positive(q.x, q.y, q.theta);
+        s.poses.push((u as f32, v as f32, q.theta as f32, u8::from(ok)));
+        s.kinds.push(kind as u8);
+    }
 }
 
 /// Streams samples into the `.npy` files of one split.
@@ -246,6 +439,7 @@ struct SplitWriter {
     poses: Vec<f32>,
     pose_patch: Vec<i64>,
     pose_success: Vec<u8>,
+    pose_kind: Vec<u8>,
 }
 
 /// Bytes reserved for the header of `patches.npy`, rewritten once the count is known.
@@ -284,6 +478,7 @@ impl SplitWriter {
             poses: Vec::new(),
             pose_patch: Vec::new(),
             pose_success: Vec::new(),
+            pose_kind: Vec::new(),
         })
     }
 
@@ -300,6 +495,7 @@ impl SplitWriter {
             self.pose_patch.push(row);
             self.pose_success.push(c);
         }
+        self.pose_kind.extend_from_slice(&s.kinds);
         Ok(())
     }
 
@@ -322,6 +518,7 @@ impl SplitWriter {
         write("poses.npy", "<f4", &[m, 3], le(&self.poses))?;
         write("pose_patch.npy", "<i8", &[m], le64(&self.pose_patch))?;
         write("pose_success.npy", "|u1", &[m], self.pose_success.clone())?;
+        write("pose_kind.npy", "|u1", &[m], self.pose_kind.clone())?;
         Ok((p, m))
     }
 }
@@ -339,45 +536,85 @@ pub struct Summary {
     pub val: (usize, usize),
 }
 
-/// Exports every labelled scene of the store into `out` (see the module docs), calling
-/// `progress(done, total)` after each scene.
+/// The labelled scenes of `store` split into (train, validation) ids (see [`split_scenes`]),
+/// then narrowed to `selection` (module docs): the split is drawn over every labelled scene so
+/// that a scene's side never depends on the selection.
+pub fn selected_split(
+    store: &Store,
+    val_fraction: f64,
+    seed: u64,
+    selection: &Selection,
+) -> Result<(Vec<SceneInfo>, Vec<i64>, Vec<i64>), StoreError> {
+    let labelled: Vec<SceneInfo> = store.scenes()?.into_iter().filter(|s| s.label_count > 0).collect();
+    let ids: Vec<i64> = labelled.iter().map(|s| s.id).collect();
+    let (train, val) = split_scenes(&ids, val_fraction, seed);
+    let chosen: Vec<SceneInfo> = labelled.into_iter().filter(|s| selection.admits(&s.folder)).collect();
+    let keep = |ids: Vec<i64>| ids.into_iter().filter(|i| chosen.iter().any(|s| s.id == *i)).collect::<Vec<_>>();
+    let (train, val) = (keep(train), keep(val));
+    Ok((chosen, train, val))
+}
+
+/// The samples of one scene (module docs).
+fn scene_samples(
+    store: &Store,
+    scene: &SceneInfo,
+    validation: bool,
+    opts: &Options,
+) -> Result<Vec<Sample>, DatasetError> {
+    let images = store.scene_images(scene)?;
+    let (_, labels) = store.labels(scene.id)?;
+    let mut rng = Rng::new(opts.seed ^ (scene.id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    let mut samples: Vec<Sample> =
+        labels.iter().flat_map(|(_, l)| label_samples(&images, scene.fx, scene.id, l, opts, &mut rng)).collect();
+    let labels: Vec<Label> = labels.into_iter().map(|(_, l)| l).collect();
+    let Some(clean) = store.clean_depth(scene)? else { return Ok(samples) };
+    // Their own streams, so the label patches stay those of an export without them.
+    let mut bg_rng = Rng::new(rng.next_u64() ^ 0xB4C6_0000);
+    let mut exact_rng = Rng::new(opts.seed ^ (scene.id as u64).wrapping_mul(0xD1B5_4A32_D192_ED03) ^ 0xE8AC);
+    match opts.rule {
+        LabelRule::Spec5 => {
+            if opts.background > 0 && !validation {
+                samples.extend(background_samples(&images, &clean, &labels, scene.fx, scene.id, opts, &mut bg_rng));
+            }
+        }
+        LabelRule::Exact => {
+            let gt = ground_truth::Params { gripper: opts.gripper, fx: scene.fx, ..Default::default() };
+            let exact = ExactLabels::new(&clean, &gt, opts.tolerance)
+                .map_err(|source| DatasetError::Exact { scene: scene.id, source })?;
+            for s in &mut samples {
+                exact_poses(s, &exact, opts.max_poses, &mut exact_rng);
+            }
+            if opts.background > 0 {
+                samples.extend(exact_background_samples(&images, &exact, scene.fx, scene.id, opts, &mut bg_rng));
+            }
+        }
+    }
+    Ok(samples)
+}
+
+/// Exports every labelled scene of the store that `opts.selection` admits into `out` (see the
+/// module docs), calling `progress(done, total)` after each scene.
 pub fn export(
     store: &Store,
     out: &Path,
     opts: &Options,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<Summary, DatasetError> {
-    let scenes: Vec<SceneInfo> = store.scenes()?.into_iter().filter(|s| s.label_count > 0).collect();
+    let (scenes, train_ids, val_ids) = selected_split(store, opts.val_fraction, opts.seed, &opts.selection)?;
     if scenes.is_empty() {
-        return Err(DatasetError::Empty);
+        return Err(if store.scenes()?.iter().any(|s| s.label_count > 0) {
+            DatasetError::NothingSelected
+        } else {
+            DatasetError::Empty
+        });
     }
-    let ids: Vec<i64> = scenes.iter().map(|s| s.id).collect();
-    let (train_ids, val_ids) = split_scenes(&ids, opts.val_fraction, opts.seed);
     let mut train = SplitWriter::create(out.join("train"))?;
     let mut val = SplitWriter::create(out.join("val"))?;
     let total = scenes.len();
     // A few scenes at a time in parallel, written in scene order so the output is deterministic.
     for (done, chunk) in scenes.chunks(4).enumerate() {
-        let results: Vec<Result<Vec<Sample>, DatasetError>> = chunk
-            .par_iter()
-            .map(|scene| {
-                let images = store.scene_images(scene)?;
-                let (_, labels) = store.labels(scene.id)?;
-                let mut rng = Rng::new(opts.seed ^ (scene.id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-                let mut samples: Vec<Sample> = labels
-                    .iter()
-                    .flat_map(|(_, l)| label_samples(&images, scene.fx, scene.id, l, opts, &mut rng))
-                    .collect();
-                let labels: Vec<Label> = labels.into_iter().map(|(_, l)| l).collect();
-                let background = opts.background > 0 && !val_ids.contains(&scene.id);
-                if let Some(clean) = if background { store.clean_depth(scene)? } else { None } {
-                    // Its own stream, so the label patches stay those of an export without background.
-                    let mut bg_rng = Rng::new(rng.next_u64() ^ 0xB4C6_0000);
-                    samples.extend(background_samples(&images, &clean, &labels, scene.fx, scene.id, opts, &mut bg_rng));
-                }
-                Ok(samples)
-            })
-            .collect();
+        let results: Vec<Result<Vec<Sample>, DatasetError>> =
+            chunk.par_iter().map(|scene| scene_samples(store, scene, val_ids.contains(&scene.id), opts)).collect();
         for (scene, samples) in chunk.iter().zip(results) {
             let w = if val_ids.contains(&scene.id) { &mut val } else { &mut train };
             for s in samples? {
@@ -387,16 +624,36 @@ pub fn export(
         progress((done * 4 + chunk.len()).min(total), total);
     }
     let summary = Summary { train: train.finish()?, val: val.finish()?, train_scenes: train_ids, val_scenes: val_ids };
+    let pose_rule = match opts.rule {
+        LabelRule::Exact => format!(
+            "scenes with a noise-free depth: every pose positive iff a SPEC §3 positive pose of the noise-free depth lies within {} px and {} degrees (the angle grid of SPEC §3); other scenes: 3 px grid inside the label x pi/18 angles, positive iff the label is positive and |theta - orientation| <= pi/12 (mod pi)",
+            opts.tolerance.px, opts.tolerance.deg
+        ),
+        LabelRule::Spec5 => "3 px grid inside the label x pi/18 angles; positive iff the label is positive and |theta - orientation| <= pi/12 (mod pi)".to_string(),
+    };
+    let background_rule = match opts.rule {
+        LabelRule::Exact => {
+            "patch_class 2 (both splits): centre uniform over the image; poses as every exact-rule patch"
+        }
+        LabelRule::Spec5 => {
+            "patch_class 2 (training split only): centre uniform over the image, poses uniform over the patch at k*pi/36; a pose inside labels takes their pose_rule class, any other is positive iff SPEC §3 ground truth on the noise-free depth is positive within 2 px and 10 degrees"
+        }
+    };
     let index = json!({
-        "format": "grasplab dataset v1",
+        "format": "grasplab dataset v2",
         "input_size": INPUT_SIZE,
         "channels": ["ir", "depth"],
         "normalisation": "per patch min-max to [0, 255]; depth near = bright, no reading = 0; IR 0 where absent",
         "pose_encoding": "x, y in patch pixels (0..223, pixel centres), theta in radians [0, pi)",
-        "pose_rule": "3 px grid inside the label x pi/18 angles; positive iff the label is positive and |theta - orientation| <= pi/12 (mod pi)",
+        "label_rule": opts.rule,
+        "tolerance": opts.tolerance,
+        "pose_rule": pose_rule,
+        "pose_kinds": {"0": "label grid", "1": "uniform over the patch", "2": "SPEC §3 positive inside the patch", "3": "hard negative beside a positive (within 6 px, 30 degrees)"},
+        "exact_pose_mix": "exact rule: half the patch's own poses (label grid or uniform), then SPEC §3 positives and hard negatives in turn",
         "max_poses_per_patch": opts.max_poses,
-        "background_per_train_scene": opts.background,
-        "background_rule": "patch_class 2 (training split only): centre uniform over the image, poses uniform over the patch at k*pi/36; a pose inside labels takes their pose_rule class, any other is positive iff SPEC §3 ground truth on the noise-free depth is positive within 2 px and 10 degrees",
+        "background_per_scene": opts.background,
+        "background_rule": background_rule,
+        "selection": opts.selection,
         "patches_per_label": {"positive": opts.per_positive, "negative": opts.per_negative},
         "gripper": opts.gripper,
         "seed": opts.seed,
@@ -440,7 +697,7 @@ mod tests {
         assert!(seen_neg > 0, "{seen_pos} positive, {seen_neg} negative");
 
         let images = SceneImages { depth: scene.depth.clone(), ir: Some(scene.ir.clone()) };
-        let opts = Options { background: 5, max_poses: 40, ..Default::default() };
+        let opts = Options { background: 5, max_poses: 40, rule: LabelRule::Spec5, ..Default::default() };
         let samples =
             background_samples(&images, &scene.clean_depth, &scene.labels, scene.fx, 1, &opts, &mut Rng::new(1));
         assert_eq!(samples.len(), 5);
@@ -456,6 +713,60 @@ mod tests {
         let again =
             background_samples(&images, &scene.clean_depth, &scene.labels, scene.fx, 1, &opts, &mut Rng::new(1));
         assert_eq!(again[0].poses, samples[0].poses, "seeded");
+    }
+
+    #[test]
+    fn exact_rule_classes_every_pose_by_exact_geometry_with_hard_negatives() {
+        let params = crate::synth::SynthParams { width: 320, height: 240, ..Default::default() };
+        let scene = crate::synth::render(4, &params);
+        let gt = crate::ground_truth::Params { fx: scene.fx, ..Default::default() };
+        let exact = ExactLabels::new(&scene.clean_depth, &gt, Tolerance::default()).unwrap();
+        let images = SceneImages { depth: scene.depth.clone(), ir: Some(scene.ir.clone()) };
+        let opts = Options { max_poses: 40, background: 4, ..Default::default() };
+        assert_eq!(opts.rule, LabelRule::Exact, "the default");
+        let mut rng = Rng::new(2);
+        let mut samples: Vec<Sample> =
+            scene.labels.iter().flat_map(|l| label_samples(&images, scene.fx, 1, l, &opts, &mut rng)).collect();
+        for s in &mut samples {
+            exact_poses(s, &exact, opts.max_poses, &mut rng);
+        }
+        samples.extend(exact_background_samples(&images, &exact, scene.fx, 1, &opts, &mut rng));
+        let mut seen = [0usize; 4];
+        let (mut pos, mut neg) = (0, 0);
+        for s in &samples {
+            assert_eq!(s.poses.len(), opts.max_poses);
+            assert_eq!(s.kinds.len(), s.poses.len());
+            for (&(u, v, t, c), &kind) in s.poses.iter().zip(&s.kinds) {
+                let (x, y) = s.crop.to_image(u as f64, v as f64);
+                // The stored class is exact geometry's for the stored pose.
+                assert_eq!(c == 1, exact.positive(x, y, t as f64), "kind {kind} at ({x}, {y}, {t})");
+                seen[kind as usize] += 1;
+                if c == 1 {
+                    pos += 1
+                } else {
+                    neg += 1
+                }
+                if kind == PoseKind::Hard as u8 {
+                    assert_eq!(c, 0);
+                    assert!(exact.near_graspable(x, y, crate::exact::HARD_WITHIN_PX + 1.0), "({x}, {y})");
+                }
+            }
+        }
+        assert!(seen.iter().all(|&n| n > 0), "every kind drawn: {seen:?}");
+        assert!(pos * 5 > pos + neg && neg * 5 > pos + neg, "{pos} positive, {neg} negative poses");
+    }
+
+    #[test]
+    fn a_selection_names_folders_their_subtrees_and_their_last_part() {
+        assert!(Selection::names("links", "synth/links"));
+        assert!(Selection::names("synth", "synth/links"));
+        assert!(Selection::names("synth/links", "synth/links"));
+        assert!(!Selection::names("link", "synth/links"));
+        assert!(!Selection::names("links", "synth/linkset"));
+        let lofo = Selection { folders: vec![], exclude: vec!["links".into()] };
+        assert!(lofo.admits("synth/rings") && !lofo.admits("synth/links"));
+        let only = Selection { folders: vec!["rings".into(), "fins".into()], exclude: vec![] };
+        assert!(only.admits("synth/fins") && !only.admits("synth/links") && !only.admits("people"));
     }
 
     #[test]

@@ -1,12 +1,16 @@
 //! Evaluation of a served model on labelled scenes: the thesis's Tables 3.1 and 3.2
-//! (SPEC §7), computed through tract on exactly the patches and poses of SPEC §5.
+//! (SPEC §7), computed through tract on exactly the patches and poses of SPEC §5; the
+//! classifier's balanced accuracy on poses sampled by exact geometry, per folder (= world
+//! family; SPEC §9); and the detection quality measures (SPEC §9).
 
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
 use rayon::prelude::*;
 
 use crate::classifier::{ClassifierError, Model, PatchPose};
 use crate::dataset::{self, Options, Sample};
+use crate::exact::{ExactError, ExactLabels, Tolerance};
 use crate::geometry::{GraspPose, angle_diff};
 use crate::gripper::Gripper;
 use crate::ground_truth::{self, GRASPABLE_WITHIN_DEG, GRASPABLE_WITHIN_PX};
@@ -37,6 +41,14 @@ pub enum EvalError {
         scene: i64,
         /// The failure.
         source: multigrasp::DetectError,
+    },
+    /// Exact labels could not be computed on a scene.
+    #[error("scene {scene}: {source}")]
+    Exact {
+        /// The scene.
+        scene: i64,
+        /// The failure.
+        source: ExactError,
     },
 }
 
@@ -442,3 +454,162 @@ pub fn on_objects(
 
 /// How much nearer than the empty bin a grasp centre must be to lie on an object, metres.
 pub const ON_OBJECT_M: f64 = 0.015;
+
+/// Poses per scene of the balanced accuracy unless told otherwise: half positive, half negative.
+pub const DEFAULT_BALANCED_POSES: usize = 200;
+/// Thresholds of the balanced accuracy (SPEC §9): 0.5, and the thesis's 0.9.
+pub const BALANCED_THRESHOLDS: [f64; 2] = [0.5, 0.9];
+
+/// Counts of the balanced accuracy at one threshold.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct BalancedCounts {
+    /// Positives scored at or above the threshold.
+    pub tp: u64,
+    /// Positives scored below it.
+    pub fn_: u64,
+    /// Negatives scored below it.
+    pub tn: u64,
+    /// Negatives scored at or above it.
+    pub fp: u64,
+    /// Hard negatives (within 6 px of a positive) scored below it.
+    pub hard_tn: u64,
+    /// Hard negatives.
+    pub hard: u64,
+}
+
+impl BalancedCounts {
+    /// Recall of the positives.
+    pub fn recall(&self) -> f64 {
+        self.tp as f64 / (self.tp + self.fn_).max(1) as f64
+    }
+    /// Specificity: the share of negatives scored below the threshold.
+    pub fn specificity(&self) -> f64 {
+        self.tn as f64 / (self.tn + self.fp).max(1) as f64
+    }
+    /// The mean of recall and specificity.
+    pub fn balanced_accuracy(&self) -> f64 {
+        (self.recall() + self.specificity()) / 2.0
+    }
+    /// Specificity on the hard negatives alone.
+    pub fn hard_specificity(&self) -> f64 {
+        self.hard_tn as f64 / self.hard.max(1) as f64
+    }
+    fn add(&mut self, o: &Self) {
+        self.tp += o.tp;
+        self.fn_ += o.fn_;
+        self.tn += o.tn;
+        self.fp += o.fp;
+        self.hard_tn += o.hard_tn;
+        self.hard += o.hard;
+    }
+}
+
+/// The balanced accuracy of one folder (or of all, `folder` "all").
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct Balanced {
+    /// The scene-tree folder (a world family when imported by family).
+    pub folder: String,
+    /// Scenes with a noise-free depth measured.
+    pub scenes: usize,
+    /// Counts at each of [`BALANCED_THRESHOLDS`].
+    pub counts: [BalancedCounts; 2],
+}
+
+/// The classifier's balanced accuracy on poses sampled by exact geometry (SPEC §9), per folder
+/// and over all: on each scene of `scene_ids` with a noise-free depth, `poses_per_scene`
+/// poses from `ExactLabels::balanced_poses` (half positive; half the negatives within 6 px of a
+/// positive), each scored as `/classify` scores it (a patch sized and centred on it, on the
+/// sensor depth and IR). Deterministic per `seed`. `progress(done, total)` follows the scenes.
+pub fn balanced_accuracy(
+    store: &Store,
+    model: &Model,
+    scene_ids: &[i64],
+    poses_per_scene: usize,
+    seed: u64,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<Vec<Balanced>, EvalError> {
+    let mut by_folder: BTreeMap<String, Balanced> = BTreeMap::new();
+    for (done, &id) in scene_ids.iter().enumerate() {
+        let info = store.scene(id)?;
+        let Some(clean) = store.clean_depth(&info)? else {
+            progress(done + 1, scene_ids.len());
+            continue;
+        };
+        let images = store.scene_images(&info)?;
+        let gt = ground_truth::Params { fx: info.fx, ..Default::default() };
+        let exact = ExactLabels::new(&clean, &gt, Tolerance::default())
+            .map_err(|e| EvalError::Exact { scene: id, source: e })?;
+        let mut rng = Rng::new(seed ^ (id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0xBA1A_7CED);
+        let half = poses_per_scene / 2;
+        let drawn = exact.balanced_poses(half, poses_per_scene - half, &mut rng);
+        let shot = Shot { depth: &images.depth, ir: images.ir.as_ref(), fx: info.fx, gripper: Gripper::default() };
+        let poses: Vec<GraspPose> = drawn.iter().map(|d| d.pose).collect();
+        let scores =
+            crate::scoring::classify(model, &shot, &poses).map_err(|e| EvalError::Model { scene: id, source: e })?;
+        let row = by_folder
+            .entry(info.folder.clone())
+            .or_insert_with(|| Balanced { folder: info.folder.clone(), ..Default::default() });
+        row.scenes += 1;
+        for (k, &t) in BALANCED_THRESHOLDS.iter().enumerate() {
+            let c = &mut row.counts[k];
+            for (d, &p) in drawn.iter().zip(&scores) {
+                let yes = p as f64 >= t;
+                match (d.positive, yes) {
+                    (true, true) => c.tp += 1,
+                    (true, false) => c.fn_ += 1,
+                    (false, false) => c.tn += 1,
+                    (false, true) => c.fp += 1,
+                }
+                if !d.positive && d.hard {
+                    c.hard += 1;
+                    c.hard_tn += u64::from(!yes);
+                }
+            }
+        }
+        progress(done + 1, scene_ids.len());
+    }
+    let mut rows: Vec<Balanced> = by_folder.into_values().collect();
+    if rows.len() > 1 {
+        let mut all = Balanced { folder: "all".into(), ..Default::default() };
+        for r in &rows {
+            all.scenes += r.scenes;
+            for k in 0..BALANCED_THRESHOLDS.len() {
+                all.counts[k].add(&r.counts[k]);
+            }
+        }
+        rows.push(all);
+    }
+    Ok(rows)
+}
+
+/// The balanced accuracy as a table, one row per folder.
+pub fn format_balanced(rows: &[Balanced]) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "Balanced accuracy on poses sampled by exact geometry (SPEC §9: half the negatives within 6 px of a positive):"
+    );
+    let _ = writeln!(
+        out,
+        "| folder | scenes | poses | BA@0.5 | recall@0.5 | specificity@0.5 | hard spec.@0.5 | BA@0.9 | recall@0.9 | specificity@0.9 |"
+    );
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|");
+    for r in rows {
+        let (a, b) = (&r.counts[0], &r.counts[1]);
+        let _ = writeln!(
+            out,
+            "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
+            r.folder,
+            r.scenes,
+            a.tp + a.fn_ + a.tn + a.fp,
+            a.balanced_accuracy(),
+            a.recall(),
+            a.specificity(),
+            a.hard_specificity(),
+            b.balanced_accuracy(),
+            b.recall(),
+            b.specificity()
+        );
+    }
+    out
+}

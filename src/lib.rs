@@ -13,6 +13,7 @@
 //! - [`imaging`]: decoding and encoding PNG/NPY, depth and IR images, overlays, drawn grasps.
 //! - [`labels`]: labelled rectangles and their file formats (SPEC §4).
 //! - [`ground_truth`]: the exact ground-truth processor and "graspable near" (SPEC §3).
+//! - [`exact`]: exact-geometry pose classes on a noise-free depth: training labels, evaluation poses.
 //! - [`patch`], [`poses`]: patch size, margins, cropper, the one crop-and-resize; pose grids (SPEC §5).
 //! - [`synth`]: synthetic bin scenes with their noise-free depth and exact labels.
 //! - [`store`]: SQLite: migrations, scenes, images (decoded here, once), versioned labels.
@@ -23,6 +24,7 @@
 //! - [`multigrasp`]: grasps all over an image (SPEC §8).
 //! - [`dataset`]: the training-data export (SPEC §5).
 //! - [`evaluate`]: the thesis's tables and multigrasp's quality (SPEC §7, §9).
+//! - [`progress`]: the progress bar long commands draw on stderr.
 //! - [`web`]: router, state, auth, metrics, problem+json, the annotator page.
 //! - `cli` (in the binary's crate root, `src/cli/`): argument parsing and wiring, one file per
 //!   command group.
@@ -41,6 +43,7 @@ pub mod classifier;
 pub mod dataset;
 pub mod demo;
 pub mod evaluate;
+pub mod exact;
 pub mod geometry;
 pub mod gripper;
 pub mod ground_truth;
@@ -51,6 +54,7 @@ pub mod labels;
 pub mod multigrasp;
 pub mod patch;
 pub mod poses;
+pub mod progress;
 pub mod rng;
 pub mod scoring;
 pub mod store;

@@ -5,12 +5,14 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::Args;
-use grasplab::dataset::{self, Options};
+use grasplab::dataset::{self, LabelRule, Options, Selection};
 use grasplab::evaluate::{self, Detector};
+use grasplab::exact::Tolerance;
 use grasplab::gripper::Gripper;
 use grasplab::imaging::{self, Limits};
 use grasplab::multigrasp::{self, HolePolicy, Method, Ranking};
 use grasplab::patch::Shot;
+use grasplab::progress::Progress;
 
 use super::args::{CameraArgs, DataArgs, ModelsArgs};
 use super::{CliError, Context, read, write};
@@ -35,6 +37,25 @@ impl SplitArgs {
     }
 }
 
+/// Which folders' scenes take part (as `dataset` and `eval` share it).
+#[derive(Args)]
+struct SelectionArgs {
+    /// Only scenes in these folders, comma-separated. A name selects a folder that is the name,
+    /// lies under it, or ends in it (`links` selects `synth/links`).
+    #[arg(long, value_delimiter = ',')]
+    folders: Vec<String>,
+    /// Leave out the scenes of this folder (repeatable; named as for --folders), e.g. to train
+    /// without one family. The split is drawn before, so held-out scenes stay held out.
+    #[arg(long = "exclude-folder")]
+    exclude_folder: Vec<String>,
+}
+
+impl From<&SelectionArgs> for Selection {
+    fn from(a: &SelectionArgs) -> Self {
+        Selection { folders: a.folders.clone(), exclude: a.exclude_folder.clone() }
+    }
+}
+
 /// Flags of `grasplab dataset`.
 #[derive(Args)]
 pub struct DatasetArgs {
@@ -48,10 +69,23 @@ pub struct DatasetArgs {
     /// Poses kept per patch.
     #[arg(long, default_value_t = Options::default().max_poses)]
     max_poses: usize,
-    /// Background patches per training scene with a noise-free depth: anywhere in the image,
-    /// poses classed by exact ground truth (beyond SPEC §5; 0 = none).
+    /// Background patches per scene with a noise-free depth: anywhere in the image (beyond
+    /// SPEC §5; 0 = none).
     #[arg(long, default_value_t = Options::default().background)]
     background: usize,
+    /// How poses of scenes with a noise-free depth are classed: `exact` (default: SPEC §3 on
+    /// the noise-free depth within --within-px / --within-deg, every pose) or `spec5` (SPEC §5's
+    /// ±π/12 label rule, the export as it was). Scenes without one always use SPEC §5.
+    #[arg(long, value_parser = ["exact", "spec5"])]
+    label_rule: Option<String>,
+    /// Tolerance of the exact rule, pixels.
+    #[arg(long, default_value_t = Tolerance::default().px)]
+    within_px: f64,
+    /// Tolerance of the exact rule, degrees.
+    #[arg(long, default_value_t = Tolerance::default().deg)]
+    within_deg: f64,
+    #[command(flatten)]
+    selection: SelectionArgs,
 }
 
 impl TryFrom<&DatasetArgs> for Options {
@@ -59,28 +93,19 @@ impl TryFrom<&DatasetArgs> for Options {
 
     fn try_from(a: &DatasetArgs) -> Result<Self, CliError> {
         a.split.check()?;
+        if !(a.within_px.is_finite() && a.within_px >= 0.0 && a.within_deg.is_finite() && a.within_deg >= 0.0) {
+            return Err(CliError::msg("--within-px and --within-deg must be finite and ≥ 0"));
+        }
         Ok(Options {
             val_fraction: a.split.val_fraction,
             seed: a.split.seed,
             max_poses: a.max_poses,
             background: a.background,
+            rule: a.label_rule.as_deref().and_then(LabelRule::from_name).unwrap_or_default(),
+            tolerance: Tolerance { px: a.within_px, deg: a.within_deg },
+            selection: Selection::from(&a.selection),
             ..Default::default()
         })
-    }
-}
-
-/// Draws a one-line progress bar on stderr.
-fn progress_bar(done: usize, total: usize, started: Instant) {
-    let width = 30;
-    let filled = (done * width).checked_div(total).unwrap_or(width);
-    eprint!(
-        "\r[{}{}] {done}/{total} scenes, {:.0} s",
-        "#".repeat(filled),
-        " ".repeat(width - filled),
-        started.elapsed().as_secs_f64()
-    );
-    if done == total {
-        eprintln!();
     }
 }
 
@@ -88,8 +113,14 @@ fn progress_bar(done: usize, total: usize, started: Instant) {
 pub fn dataset(a: DatasetArgs) -> Result<(), CliError> {
     let opts = Options::try_from(&a)?;
     let store = a.data.open()?;
-    let started = Instant::now();
-    let s = dataset::export(&store, &a.out, &opts, |d, t| progress_bar(d, t, started)).plain()?;
+    let mut bar: Option<Progress> = None;
+    let s = dataset::export(&store, &a.out, &opts, |d, t| {
+        bar.get_or_insert_with(|| Progress::new("scenes", t)).set(d);
+    })
+    .plain()?;
+    if let Some(bar) = bar {
+        bar.finish();
+    }
     println!(
         "train: {} scenes, {} patches, {} poses; val: {} scenes, {} patches, {} poses → {}",
         s.train_scenes.len(),
@@ -119,7 +150,13 @@ pub struct EvalArgs {
     // The split's validation fraction and seed, as given to `dataset`.
     #[command(flatten)]
     split: SplitArgs,
-    /// Also write the report as JSON.
+    #[command(flatten)]
+    selection: SelectionArgs,
+    /// Poses per scene with a noise-free depth for the balanced accuracy on poses sampled by
+    /// exact geometry (half positive; 0 = skip it).
+    #[arg(long, default_value_t = evaluate::DEFAULT_BALANCED_POSES)]
+    balanced_poses: usize,
+    /// Also write the report as JSON (the tables' counts, and `balanced`: one row per folder).
     #[arg(long)]
     json: Option<PathBuf>,
     /// Also measure grasp detection against the exact geometry of scenes with a noise-free
@@ -189,8 +226,9 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
     a.split.check()?;
     let store = a.data.open()?;
     let model = a.models.load(&a.model)?;
-    let labelled: Vec<i64> = store.scenes().plain()?.into_iter().filter(|s| s.label_count > 0).map(|s| s.id).collect();
-    let scenes = if a.all { labelled } else { dataset::split_scenes(&labelled, a.split.val_fraction, a.split.seed).1 };
+    let selection = Selection::from(&a.selection);
+    let (chosen, _, val) = dataset::selected_split(&store, a.split.val_fraction, a.split.seed, &selection).plain()?;
+    let scenes: Vec<i64> = if a.all { chosen.iter().map(|s| s.id).collect() } else { val };
     if scenes.is_empty() {
         return Err(CliError::msg(format!("{} has no labelled scene to evaluate", a.data.data.display())));
     }
@@ -199,12 +237,33 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
     let report = evaluate::evaluate(&store, &model, &scenes, &opts).plain()?;
     println!("{}", evaluate::format_tables(&a.model, &report));
     println!("({:.1} s)", started.elapsed().as_secs_f64());
+    let mut balanced = Vec::new();
+    if a.balanced_poses > 0 {
+        let started = Instant::now();
+        let mut bar = Progress::new("scenes", scenes.len());
+        balanced =
+            evaluate::balanced_accuracy(&store, &model, &scenes, a.balanced_poses, a.split.seed, |d, _| bar.set(d))
+                .plain()?;
+        bar.finish();
+        if !balanced.is_empty() {
+            println!("{}", evaluate::format_balanced(&balanced));
+            println!("({:.1} s)", started.elapsed().as_secs_f64());
+        }
+    }
     if a.multigrasp {
         let rows = evaluate::detection_quality(&store, &model, &scenes, &detectors()).plain()?;
         println!("{}", evaluate::format_detection(&rows));
     }
     if let Some(p) = &a.json {
-        write(p, serde_json::to_string_pretty(&report).context("cannot encode the report")?.as_bytes())?;
+        /// The JSON report: the tables' fields as before, and the balanced accuracy beside.
+        #[derive(serde::Serialize)]
+        struct Json<'a> {
+            #[serde(flatten)]
+            report: &'a evaluate::Report,
+            balanced: &'a [evaluate::Balanced],
+        }
+        let json = Json { report: &report, balanced: &balanced };
+        write(p, serde_json::to_string_pretty(&json).context("cannot encode the report")?.as_bytes())?;
     }
     Ok(())
 }

@@ -7,6 +7,8 @@ import numpy as np
 import torch
 
 CHANNELS = {"ir,depth": [0, 1], "depth": [1]}
+# pose_kind of a hard negative drawn beside a positive (src/dataset.rs, PoseKind::Hard).
+HARD = 3
 
 
 class Split:
@@ -21,6 +23,11 @@ class Split:
         self.patch_class = np.load(d / "patch_class.npy")
         self.positive = torch.nonzero(self.success == 1).flatten()
         self.negative = torch.nonzero(self.success == 0).flatten()
+        # How each pose was drawn (exports before pose_kind.npy: all "label grid"); 3 = a hard negative
+        # beside a SPEC §3 positive (within 6 px, 30°).
+        kind_path = d / "pose_kind.npy"
+        self.kind = torch.from_numpy(np.load(kind_path).astype(np.int64)) if kind_path.exists() else torch.zeros_like(self.success)
+        self.hard = torch.nonzero((self.success == 0) & (self.kind == HARD)).flatten()
         # Per patch, where its positive / negative poses sit in `positive` / `negative` (both sorted by pose,
         # and poses are stored patch by patch), for drawing more poses of the same patch.
         n = len(self.patches)
@@ -30,6 +37,12 @@ class Split:
 
     def __len__(self):
         return len(self.success)
+
+    def summary(self) -> str:
+        """Pose counts: positives, negatives and the hard share of the negatives."""
+        n_neg = max(1, len(self.negative))
+        return (f"{len(self.patches)} patches, {len(self)} poses: {len(self.positive)} positive, {len(self.negative)} negative "
+                f"({len(self.hard) / n_neg:.0%} of them hard negatives)")
 
     def gather(self, idx: torch.Tensor):
         """Patches (float, [0, 255]), poses and targets of pose indices."""
@@ -60,10 +73,17 @@ def read_index(root: Path) -> dict:
     return json.loads((Path(root) / "index.json").read_text())
 
 
-def balanced_batch(split: Split, size: int, gen: torch.Generator) -> torch.Tensor:
-    """The thesis's sampler: a coin flip per sample picks the class, then a random pose of it."""
+def balanced_batch(split: Split, size: int, gen: torch.Generator, hard_share: float | None = None) -> torch.Tensor:
+    """The thesis's sampler: a coin flip per sample picks the class, then a random pose of it.
+
+    With `hard_share`, that share of the negatives is drawn from the hard negatives (where the export has any);
+    without, negatives are drawn uniformly, so hard ones come in the export's own proportion.
+    """
     coin = torch.rand(size, generator=gen) < 0.5
     n_pos = int(coin.sum())
     pos = split.positive[torch.randint(len(split.positive), (n_pos,), generator=gen)]
-    neg = split.negative[torch.randint(len(split.negative), (size - n_pos,), generator=gen)]
-    return torch.cat([pos, neg])
+    n_neg = size - n_pos
+    n_hard = int(round(n_neg * hard_share)) if hard_share is not None and len(split.hard) else 0
+    hard = split.hard[torch.randint(len(split.hard), (n_hard,), generator=gen)] if n_hard else split.hard[:0]
+    neg = split.negative[torch.randint(len(split.negative), (n_neg - n_hard,), generator=gen)]
+    return torch.cat([pos, hard, neg])

@@ -77,6 +77,8 @@ def main(argv=None):
     ap.add_argument("--lr-min", type=float, default=5e-5, help="cosine decay of the learning rate down to this")
     ap.add_argument("--pos-weight", type=float, default=1.0,
                     help="weight of the positive class in the loss; >1 trades precision for recall at a fixed threshold")
+    ap.add_argument("--hard-share", type=float, default=None,
+                    help="share of each batch's negatives drawn from the hard negatives (pose_kind 3); default: the export's mix")
     ap.add_argument("--resume", type=Path, help="continue from NAME.pt (fresh Adam state); steps count on from its log")
     args = ap.parse_args(argv)
 
@@ -86,6 +88,7 @@ def main(argv=None):
     index = read_index(args.data)
     train = Split(args.data, "train", args.channels)
     val = Split(args.data, "val", args.channels)
+    print(f"train: {train.summary()}\nval: {val.summary()}", flush=True)
     channels = train.patches.shape[1]
     net = GraspNet(channels, widths=tuple(int(w) for w in args.widths.split(",")), hidden=args.hidden)
     first_step, history_before, seconds_before = 1, [], 0.0
@@ -114,7 +117,7 @@ def main(argv=None):
         lr = args.lr_min + 0.5 * (args.lr - args.lr_min) * (1 + math.cos(math.pi * (step - 1) / max(1, total_steps)))
         for group in opt.param_groups:
             group["lr"] = lr
-        idx = balanced_batch(train, args.batch, gen)
+        idx = balanced_batch(train, args.batch, gen, args.hard_share)
         extra = train.more_poses(train.pose_patch[idx], args.extra_poses, gen)
         all_idx = torch.cat([idx.unsqueeze(1), extra], dim=1)  # [B, 1 + K]
         patches = train.patches[train.pose_patch[idx]].float()
@@ -172,6 +175,9 @@ def main(argv=None):
             "train_patches": index["train"]["patches"],
             "val_patches": index["val"]["patches"],
             "dataset_seed": index["seed"],
+            "label_rule": index.get("label_rule", "spec5"),
+            "tolerance": index.get("tolerance"),
+            "selection": index.get("selection"),
         },
         "training": {
             "seed": args.seed,
@@ -181,7 +187,9 @@ def main(argv=None):
             "optimiser": f"Adam lr {args.lr} with cosine decay to {args.lr_min}, betas 0.9/0.999, eps 1e-8",
             "loss": f"cross-entropy, positive class weight {args.pos_weight}",
             "sampler": "coin flip per sample for the class, random rotation by k*pi/2; "
-            f"{args.extra_poses} further coin-flip poses of each sampled patch share its trunk run",
+            f"{args.extra_poses} further coin-flip poses of each sampled patch share its trunk run; "
+            + (f"{args.hard_share:.0%} of the negatives drawn from the hard negatives" if args.hard_share is not None
+               else "negatives drawn uniformly (hard negatives in the export's proportion)"),
             "seconds": round(elapsed, 1),
             "machine": f"{platform.processor() or platform.machine()}, {args.threads} torch thread(s), CPU",
             "torch": torch.__version__,

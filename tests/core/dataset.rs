@@ -1,0 +1,77 @@
+//! `grasplab import` by family and `grasplab dataset`'s folder selection (leave one family
+//! out), end to end through the binary.
+
+use std::path::Path;
+use std::process::Command;
+
+fn grasplab(args: &[&str]) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_grasplab")).args(args).output().unwrap();
+    assert!(out.status.success(), "grasplab {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn index(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("index.json")).unwrap()).unwrap()
+}
+
+fn scenes(index: &serde_json::Value, split: &str) -> Vec<i64> {
+    index[split]["scenes"].as_array().unwrap().iter().map(|v| v.as_i64().unwrap()).collect()
+}
+
+#[test]
+fn families_import_into_folders_and_one_can_be_left_out() {
+    let dir = tempfile::tempdir().unwrap();
+    let (synth, store) = (dir.path().join("scenes"), dir.path().join("store"));
+    let p = |p: &Path| p.to_str().unwrap().to_string();
+    grasplab(&["synth", "--out", &p(&synth), "--scenes", "4", "--seed", "3", "--width", "320", "--height", "240"]);
+    // The family field of the domain-randomised generator (issue #13), written by hand here.
+    for (i, family) in ["links", "rings", "links", "rings"].iter().enumerate() {
+        let meta = synth.join(format!("scene-{:04}.json", i + 1));
+        let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&meta).unwrap()).unwrap();
+        v["family"] = serde_json::json!(family);
+        std::fs::write(&meta, v.to_string()).unwrap();
+    }
+    let out = grasplab(&["import", &p(&synth), "--data", &p(&store), "--folder", "synth"]);
+    let ids: Vec<i64> = out
+        .lines()
+        .map(|l| l.split(" as scene ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(ids.len(), 4, "{out}");
+    let links = [ids[0], ids[2]];
+    let tree = grasplab::store::Store::open_dir(&store).unwrap().scenes().unwrap();
+    for s in &tree {
+        let family = if links.contains(&s.id) { "links" } else { "rings" };
+        assert_eq!(s.folder, format!("synth/{family}"), "scene {}", s.id);
+    }
+
+    let (all, lofo) = (dir.path().join("all"), dir.path().join("lofo"));
+    let common = ["--data", &p(&store), "--val-fraction", "0.5", "--max-poses", "16", "--background", "2"];
+    grasplab(&[&["dataset", "--out", &p(&all)][..], &common].concat());
+    grasplab(&[&["dataset", "--out", &p(&lofo), "--exclude-folder", "links"][..], &common].concat());
+    let (all, lofo_index) = (index(&all), index(&lofo));
+    let kept: Vec<i64> = [scenes(&lofo_index, "train"), scenes(&lofo_index, "val")].concat();
+    assert!(!kept.is_empty() && kept.iter().all(|i| !links.contains(i)), "{kept:?}");
+    // The split is drawn before the selection: each kept scene stays on its side.
+    for i in &kept {
+        assert_eq!(scenes(&all, "val").contains(i), scenes(&lofo_index, "val").contains(i), "scene {i}");
+    }
+    assert_eq!(lofo_index["label_rule"], "exact");
+    assert_eq!(lofo_index["selection"]["exclude"][0], "links");
+    // Deterministic: the same flags give the same files.
+    let again = dir.path().join("again");
+    grasplab(&[&["dataset", "--out", &p(&again), "--exclude-folder", "links"][..], &common].concat());
+    for f in ["train/poses.npy", "train/pose_success.npy", "train/pose_kind.npy", "val/patches.npy"] {
+        assert_eq!(std::fs::read(lofo.join(f)).unwrap(), std::fs::read(again.join(f)).unwrap(), "{f}");
+    }
+    // --folders keeps only the named family; a selection of nothing is an error.
+    let only = dir.path().join("only");
+    grasplab(&[&["dataset", "--out", &p(&only), "--folders", "links"][..], &common].concat());
+    let only = index(&only);
+    assert!([scenes(&only, "train"), scenes(&only, "val")].concat().iter().all(|i| links.contains(i)));
+    let none = Command::new(env!("CARGO_BIN_EXE_grasplab"))
+        .args(["dataset", "--data", &p(&store), "--out", &p(&dir.path().join("none")), "--folders", "fins"])
+        .output()
+        .unwrap();
+    assert!(!none.status.success());
+    assert!(String::from_utf8_lossy(&none.stderr).contains("selected folders"));
+}
