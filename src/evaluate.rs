@@ -463,6 +463,8 @@ pub const BALANCED_THRESHOLDS: [f64; 2] = [0.5, 0.9];
 /// Counts of the balanced accuracy at one threshold.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct BalancedCounts {
+    /// The threshold on the success probability.
+    pub threshold: f64,
     /// Positives scored at or above the threshold.
     pub tp: u64,
     /// Positives scored below it.
@@ -529,6 +531,11 @@ pub fn balanced_accuracy(
     mut progress: impl FnMut(usize, usize),
 ) -> Result<Vec<Balanced>, EvalError> {
     let mut by_folder: BTreeMap<String, Balanced> = BTreeMap::new();
+    let empty = |folder: &str| Balanced {
+        folder: folder.to_string(),
+        scenes: 0,
+        counts: BALANCED_THRESHOLDS.map(|threshold| BalancedCounts { threshold, ..Default::default() }),
+    };
     for (done, &id) in scene_ids.iter().enumerate() {
         let info = store.scene(id)?;
         let Some(clean) = store.clean_depth(&info)? else {
@@ -546,9 +553,7 @@ pub fn balanced_accuracy(
         let poses: Vec<GraspPose> = drawn.iter().map(|d| d.pose).collect();
         let scores =
             crate::scoring::classify(model, &shot, &poses).map_err(|e| EvalError::Model { scene: id, source: e })?;
-        let row = by_folder
-            .entry(info.folder.clone())
-            .or_insert_with(|| Balanced { folder: info.folder.clone(), ..Default::default() });
+        let row = by_folder.entry(info.folder.clone()).or_insert_with(|| empty(&info.folder));
         row.scenes += 1;
         for (k, &t) in BALANCED_THRESHOLDS.iter().enumerate() {
             let c = &mut row.counts[k];
@@ -570,7 +575,7 @@ pub fn balanced_accuracy(
     }
     let mut rows: Vec<Balanced> = by_folder.into_values().collect();
     if rows.len() > 1 {
-        let mut all = Balanced { folder: "all".into(), ..Default::default() };
+        let mut all = empty("all");
         for r in &rows {
             all.scenes += r.scenes;
             for k in 0..BALANCED_THRESHOLDS.len() {

@@ -1,5 +1,5 @@
-//! `grasplab import` by family and `grasplab dataset`'s folder selection (leave one family
-//! out), end to end through the binary.
+//! `grasplab import` by family, `grasplab dataset`'s folder selection (leave one family out)
+//! and `grasplab eval`'s balanced accuracy per family, end to end through the binary.
 
 use std::path::Path;
 use std::process::Command;
@@ -68,6 +68,26 @@ fn families_import_into_folders_and_one_can_be_left_out() {
     grasplab(&[&["dataset", "--out", &p(&only), "--folders", "links"][..], &common].concat());
     let only = index(&only);
     assert!([scenes(&only, "train"), scenes(&only, "val")].concat().iter().all(|i| links.contains(i)));
+    // eval: the balanced accuracy per family, half positives, half the negatives near one.
+    let (json, models) = (dir.path().join("eval.json"), Path::new(env!("CARGO_MANIFEST_DIR")).join("models"));
+    let common = ["--data", &p(&store), "--models", &p(&models), "--model", "grasp-depth", "--all"];
+    let args = ["--balanced-poses", "40", "--json", &p(&json), "--exclude-folder", "rings"];
+    let out = grasplab(&[&["eval"][..], &common, &args].concat());
+    assert!(out.contains("Balanced accuracy") && out.contains("| synth/links | 2 | 80 |"), "{out}");
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let rows = report["balanced"].as_array().unwrap();
+    assert_eq!(rows.len(), 1, "rings left out: {rows:?}");
+    for c in rows[0]["counts"].as_array().unwrap() {
+        let n = |k: &str| c[k].as_u64().unwrap();
+        assert_eq!((n("tp") + n("fn_"), n("tn") + n("fp")), (40, 40), "{c}");
+        assert!(n("hard") >= 20, "{c}");
+    }
+    assert_eq!(rows[0]["counts"][1]["threshold"], 0.9);
+    let out = grasplab(&[&["eval"][..], &common, &["--balanced-poses", "10"]].concat());
+    for folder in ["synth/links", "synth/rings", "all"] {
+        assert!(out.contains(&format!("| {folder} | 2 |")) || folder == "all" && out.contains("| all | 4 |"), "{out}");
+    }
+
     let none = Command::new(env!("CARGO_BIN_EXE_grasplab"))
         .args(["dataset", "--data", &p(&store), "--out", &p(&dir.path().join("none")), "--folders", "fins"])
         .output()
