@@ -413,7 +413,7 @@ pub fn exact_poses(s: &mut Sample, exact: &ExactLabels, max_poses: usize, rng: &
                 );
                 inside(q.x, q.y).then_some((q, PoseKind::Positive))
             } else {
-                exact.hard_negative_beside(p, rng, &inside).map(|q| (q, PoseKind::Hard))
+                exact.hard_negative_beside(p, rng, inside).map(|q| (q, PoseKind::Hard))
             }
         });
         let (q, kind) = drawn.unwrap_or_else(|| {
@@ -536,7 +536,18 @@ pub struct Summary {
     pub val: (usize, usize),
 }
 
-/// The labelled scenes of `store` split into (train, validation) ids (see [`split_scenes`]),
+/// The labelled scenes a selection admits, split by scene.
+#[derive(Debug, Clone)]
+pub struct SelectedSplit {
+    /// The admitted labelled scenes, in the store's order.
+    pub scenes: Vec<SceneInfo>,
+    /// Their training scene ids.
+    pub train: Vec<i64>,
+    /// Their validation scene ids.
+    pub val: Vec<i64>,
+}
+
+/// The labelled scenes of `store` split into training and validation (see [`split_scenes`]),
 /// then narrowed to `selection` (module docs): the split is drawn over every labelled scene so
 /// that a scene's side never depends on the selection.
 pub fn selected_split(
@@ -544,14 +555,14 @@ pub fn selected_split(
     val_fraction: f64,
     seed: u64,
     selection: &Selection,
-) -> Result<(Vec<SceneInfo>, Vec<i64>, Vec<i64>), StoreError> {
+) -> Result<SelectedSplit, StoreError> {
     let labelled: Vec<SceneInfo> = store.scenes()?.into_iter().filter(|s| s.label_count > 0).collect();
     let ids: Vec<i64> = labelled.iter().map(|s| s.id).collect();
     let (train, val) = split_scenes(&ids, val_fraction, seed);
     let chosen: Vec<SceneInfo> = labelled.into_iter().filter(|s| selection.admits(&s.folder)).collect();
     let keep = |ids: Vec<i64>| ids.into_iter().filter(|i| chosen.iter().any(|s| s.id == *i)).collect::<Vec<_>>();
     let (train, val) = (keep(train), keep(val));
-    Ok((chosen, train, val))
+    Ok(SelectedSplit { scenes: chosen, train, val })
 }
 
 /// The samples of one scene (module docs).
@@ -600,7 +611,8 @@ pub fn export(
     opts: &Options,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<Summary, DatasetError> {
-    let (scenes, train_ids, val_ids) = selected_split(store, opts.val_fraction, opts.seed, &opts.selection)?;
+    let SelectedSplit { scenes, train: train_ids, val: val_ids } =
+        selected_split(store, opts.val_fraction, opts.seed, &opts.selection)?;
     if scenes.is_empty() {
         return Err(if store.scenes()?.iter().any(|s| s.label_count > 0) {
             DatasetError::NothingSelected

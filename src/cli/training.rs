@@ -227,8 +227,8 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
     let store = a.data.open()?;
     let model = a.models.load(&a.model)?;
     let selection = Selection::from(&a.selection);
-    let (chosen, _, val) = dataset::selected_split(&store, a.split.val_fraction, a.split.seed, &selection).plain()?;
-    let scenes: Vec<i64> = if a.all { chosen.iter().map(|s| s.id).collect() } else { val };
+    let split = dataset::selected_split(&store, a.split.val_fraction, a.split.seed, &selection).plain()?;
+    let scenes: Vec<i64> = if a.all { split.scenes.iter().map(|s| s.id).collect() } else { split.val };
     if scenes.is_empty() {
         return Err(CliError::msg(format!("{} has no labelled scene to evaluate", a.data.data.display())));
     }
