@@ -7,8 +7,7 @@
 //! - `patch_scene.npy` int64 `[P]` (scene id), `patch_class.npy` uint8 `[P]` (1 = positive label),
 //!   `patch_label.npy` float32 `[P, 4, 2]` (the label's corners in patch pixels);
 //! - `poses.npy` float32 `[M, 3]` (x, y in patch pixels, θ radians), `pose_patch.npy` int64 `[M]`
-//!   (row in `patches.npy`), `pose_success.npy` uint8 `[M]` (1 = positive pose).
-//!
+//!   (row in `patches.npy`), `pose_success.npy` uint8 `[M]` (1 = positive pose);
 //! - `pose_kind.npy` uint8 `[M]`: how the pose was drawn ([`PoseKind`]: 0 the label's grid,
 //!   1 uniform over the patch, 2 a SPEC §3 positive of the noise-free depth, 3 a hard negative
 //!   beside one).
@@ -39,8 +38,8 @@
 //! outside the selected folders are dropped, so a scene is held out or not whatever the
 //! selection (a leave-one-family-out model and the full model share their validation scenes).
 //!
-//! Each patch keeps at most `max_poses` of its label's grid poses, drawn at random (all of them
-//! for small labels): a patch is seen only a few times in training, and the full grids of large
+//! Under SPEC §5's rule each patch keeps at most `max_poses` of its label's grid poses, drawn at
+//! random (all of them for small labels; under the exact rule, half of `max_poses`): a patch is seen only a few times in training, and the full grids of large
 //! negative labels would otherwise dominate the file.
 
 use std::fs::File;
