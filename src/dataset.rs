@@ -55,7 +55,7 @@ use crate::gripper::Gripper;
 use crate::ground_truth::{self, GRASPABLE_WITHIN_DEG, GRASPABLE_WITHIN_PX, graspable_near};
 use crate::imaging::{self, DepthImage};
 use crate::labels::{Label, LabelClass};
-use crate::patch::{self, INPUT_SIZE};
+use crate::patch::{self, DepthNorm, INPUT_SIZE};
 use crate::poses;
 use crate::rng::Rng;
 use crate::store::{SceneImages, SceneInfo, Store, StoreError};
@@ -83,6 +83,9 @@ pub struct Options {
     pub tolerance: Tolerance,
     /// Which folders' scenes are exported.
     pub selection: Selection,
+    /// How the patches' depth is normalised (default relative, what the shipped models read;
+    /// the model card trained on the export records it).
+    pub depth_norm: DepthNorm,
 }
 
 /// Background patches per scene with a noise-free depth unless told otherwise.
@@ -164,6 +167,7 @@ impl Default for Options {
             rule: LabelRule::default(),
             tolerance: Tolerance::default(),
             selection: Selection::default(),
+            depth_norm: DepthNorm::Relative,
         }
     }
 }
@@ -258,7 +262,7 @@ pub fn label_samples(
     (0..count)
         .map(|_| {
             let crop = patch::random_crop(&label.rect, side, positive, w, h, rng);
-            let pixels = patch_pixels(images, &crop);
+            let pixels = patch_pixels(images, &crop, opts.depth_norm);
             let rect = crop.rect_to_patch(&label.rect);
             let mut all = poses::label_poses(&rect, positive);
             // A partial Fisher–Yates draws max_poses of them without bias.
@@ -277,8 +281,8 @@ pub fn label_samples(
 }
 
 /// The patch's pixels as the export stores them: IR (all 0 without IR) then depth, rounded.
-fn patch_pixels(images: &SceneImages, crop: &patch::Crop) -> Vec<u8> {
-    let channels = patch::extract(&images.depth, images.ir.as_ref(), crop);
+fn patch_pixels(images: &SceneImages, crop: &patch::Crop, norm: DepthNorm) -> Vec<u8> {
+    let channels = patch::extract_as(&images.depth, images.ir.as_ref(), crop, norm);
     let mut pixels = Vec::with_capacity(2 * INPUT_SIZE * INPUT_SIZE);
     if images.ir.is_none() {
         pixels.resize(INPUT_SIZE * INPUT_SIZE, 0);
@@ -370,7 +374,7 @@ fn background_patches(
         let (cx, cy) = (rng.range(0.0, w as f64 - 1.0), rng.range(0.0, h as f64 - 1.0));
         let Some(z) = patch::center_depth(&images.depth, cx, cy) else { continue };
         let crop = patch::Crop::inside(cx, cy, patch::patch_side(fx, opts.gripper.stroke, z), w, h);
-        let pixels = patch_pixels(images, &crop);
+        let pixels = patch_pixels(images, &crop, opts.depth_norm);
         let poses = poses(&crop, rng);
         let kinds = vec![PoseKind::Uniform as u8; poses.len()];
         let label = crate::geometry::RotatedRect { points: [[0.0; 2]; 4] };
@@ -654,7 +658,11 @@ pub fn export(
         "format": "grasplab dataset v2",
         "input_size": INPUT_SIZE,
         "channels": ["ir", "depth"],
-        "normalisation": "per patch min-max to [0, 255]; depth near = bright, no reading = 0; IR 0 where absent",
+        "normalisation": match opts.depth_norm {
+            DepthNorm::MinMax => "per patch min-max to [0, 255]; depth near = bright, no reading = 0; IR 0 where absent",
+            DepthNorm::Relative => "IR per patch min-max to [0, 255] (0 where absent); depth 128 + 127 (z_ref - z) / 40 mm clipped to 1..255, z_ref the median reading within 2 px of the crop centre, no reading = 0",
+        },
+        "depth_normalisation": opts.depth_norm.name(),
         "pose_encoding": "x, y in patch pixels (0..223, pixel centres), theta in radians [0, pi)",
         "label_rule": opts.rule,
         "tolerance": opts.tolerance,

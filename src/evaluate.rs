@@ -134,7 +134,8 @@ fn score_sample(model: &Model, s: &Sample) -> Result<Vec<f32>, ClassifierError> 
 /// Evaluates `model` on the given scenes of `store`, with every grid pose of every patch.
 pub fn evaluate(store: &Store, model: &Model, scene_ids: &[i64], opts: &Options) -> Result<Report, EvalError> {
     let mut report = Report { scenes: scene_ids.to_vec(), ..Default::default() };
-    let opts = Options { max_poses: usize::MAX, ..opts.clone() };
+    // The patches are cut as the model reads them.
+    let opts = Options { max_poses: usize::MAX, depth_norm: model.depth_norm, ..opts.clone() };
     for &id in scene_ids {
         let scene = store.scene(id)?;
         let images = store.scene_images(&scene)?;

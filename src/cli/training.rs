@@ -6,6 +6,7 @@ use std::time::Instant;
 
 use clap::Args;
 use grasplab::dataset::{self, LabelRule, Options, Selection};
+use grasplab::patch::DepthNorm;
 use grasplab::evaluate::{self, Detector};
 use grasplab::exact::Tolerance;
 use grasplab::gripper::Gripper;
@@ -86,6 +87,10 @@ pub struct DatasetArgs {
     within_deg: f64,
     #[command(flatten)]
     selection: SelectionArgs,
+    /// How the patches' depth is normalised: `relative-40mm` (default: metric, relative to the
+    /// crop centre) or `min-max` (SPEC §5, per patch).
+    #[arg(long, default_value = Options::default().depth_norm.name(), value_parser = ["relative-40mm", "min-max"])]
+    depth_norm: String,
 }
 
 impl TryFrom<&DatasetArgs> for Options {
@@ -104,6 +109,7 @@ impl TryFrom<&DatasetArgs> for Options {
             rule: a.label_rule.as_deref().and_then(LabelRule::from_name).unwrap_or_default(),
             tolerance: Tolerance { px: a.within_px, deg: a.within_deg },
             selection: Selection::from(&a.selection),
+            depth_norm: DepthNorm::from_name(&a.depth_norm).unwrap_or_default(),
             ..Default::default()
         })
     }
