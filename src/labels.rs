@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::geometry::{RectError, RotatedRect};
+use crate::geometry::{RectError, RotatedRect, normalize_angle};
 
 /// Relative tolerance for "four points form a rectangle" (edges and right angles).
 pub const RECT_TOLERANCE: f64 = 0.05;
@@ -72,7 +72,8 @@ pub struct LabelJson {
     /// Length of the v1→v2 edge.
     #[serde(default)]
     pub height: f64,
-    /// Direction of the v0→v1 edge, radians.
+    /// Direction of the v0→v1 edge as a line, radians in `[0, π)` (SPEC §2's convention for
+    /// every reported angle; the corners keep the edge's sense).
     #[serde(default)]
     pub angle: f64,
 }
@@ -87,7 +88,7 @@ impl Label {
             center: self.rect.center(),
             width: self.rect.width(),
             height: self.rect.height(),
-            angle: self.rect.angle(),
+            angle: normalize_angle(self.rect.angle()),
         }
     }
 }

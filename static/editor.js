@@ -12,20 +12,39 @@
  * Conventions (SPEC §1, §4): origin at the centre of the top-left pixel, x right, y down, so an angle grows
  * clockwise on screen. Corner 0 is the top-left corner in the rectangle's own frame, then 1, 2, 3 clockwise;
  * v0→v1 is the "width" edge and `angle` is its direction. Nothing here touches `document` or `window` at import.
+ *
+ * What a left press does (SPEC-free UI policy, see docs/annotator.md): inside a label's outline it moves the label,
+ * except within a thin band at the outline where the selected label's handles are; small labels get fewer,
+ * smaller handles drawn outside their corners (as Fabric.js hides controls that do not fit); Alt+press always
+ * moves. On empty image a drag draws a grasp along its closing axis; Space+drag or the middle button pans.
+ * Moves, resizes and rotations stop at the image border, so a label never leaves the image.
  */
 
 /** Smallest width/height (image px) a resize may produce; dragging past zero clamps here instead of flipping. */
 export const MIN_SIZE = 2;
 /** Side of a drawn resize handle, in screen px (handles keep their size whatever the zoom). */
 export const HANDLE_SIZE = 9;
+/** Side of the handles of a small label (short side under 2·HANDLE_SIZE on screen), drawn outside its corners. */
+export const SMALL_HANDLE_SIZE = 6;
+/** A press this far (screen px) inside the outline, or deeper, moves the label whatever handle is near. */
+export const OUTLINE_BAND = 2;
+/**
+ * A grasp-sized new label, image px: `w` along the jaw (the plates, v0→v1), `h` across it along the closing axis.
+ * Near the demo scenes' positives and the default gripper's plates at bin depth (2·d and d at ~14 px per d).
+ */
+export const DEFAULT_GRASP = Object.freeze({ w: 24, h: 12 });
 /** Distance from a handle centre, in screen px, that still grabs it (a little over half the side: easy to hit). */
 export const HANDLE_HIT = 7;
+/** The same for a small label's handles. */
+export const SMALL_HANDLE_HIT = 5;
 /** Distance of the rotation handle above the top (v0→v1) edge, in screen px. */
 export const ROTATE_OFFSET = 24;
 /** Shift-rotation snaps to this step: 15°. */
 export const SNAP_STEP = Math.PI / 12;
 /** A press must travel this far (screen px) before it moves anything, so a click only selects. */
 export const DRAG_THRESHOLD = 2;
+/** A drag on empty image must be this long (screen px) to draw a label: a shorter one is a click. */
+export const DRAW_THRESHOLD = 6;
 /** Zoom limits (screen px per image px). */
 export const MIN_SCALE = 0.05;
 export const MAX_SCALE = 40;
@@ -192,6 +211,154 @@ export function graspAxis(rect) {
 }
 
 /**
+ * The rectangle angle that gives `rect` the grasp orientation `theta` (what the info panel's θ field sets): it
+ * rotates by the smallest turn modulo π, so the rectangle keeps its size and centre and the answer is exact.
+ * @param {{w:number, h:number, angle:number, winding?:number}} rect
+ * @param {number} theta radians, any value (200° means 20°)
+ * @returns {number} the new `angle`, in (-π, π]
+ */
+export function angleForGraspTheta(rect, theta) {
+  let turn = (theta - graspAxis(rect).theta) % Math.PI;
+  if (turn > Math.PI / 2) turn -= Math.PI;
+  else if (turn <= -Math.PI / 2) turn += Math.PI;
+  return normalizeAngle(rect.angle + turn);
+}
+
+/**
+ * The positive label a drag from `from` to `to` (image px) draws: the drag is the closing axis (its length the
+ * opening, at least `MIN_SIZE`), `jaw` the extent along the plates. The jaw side is kept at least as long as the
+ * opening so that the longest-edge rule of SPEC §4 reads the dragged axis back (graspAxis(r).theta = the drag's
+ * direction modulo π). Corner order as `proposalRect`'s: v0→v1 along a plate.
+ * @param {[number, number]} from
+ * @param {[number, number]} to
+ * @param {number} [jaw]
+ * @returns {{cx:number, cy:number, w:number, h:number, angle:number, winding:number}}
+ */
+export function drawnGrasp(from, to, jaw = DEFAULT_GRASP.w) {
+  const dx = to[0] - from[0];
+  const dy = to[1] - from[1];
+  const opening = Math.max(MIN_SIZE, Math.hypot(dx, dy));
+  const theta = Math.atan2(dy, dx);
+  return {
+    cx: (from[0] + to[0]) / 2,
+    cy: (from[1] + to[1]) / 2,
+    w: Math.max(jaw, opening),
+    h: opening,
+    angle: normalizeAngle(theta - Math.PI / 2),
+    winding: 1,
+  };
+}
+
+/** The image's extent in image px: pixel i covers [i − ½, i + ½] (SPEC §1), as the server validates labels. */
+function imageBox(width, height) {
+  return { x0: -0.5, y0: -0.5, x1: width - 0.5, y1: height - 0.5 };
+}
+
+/** Axis-aligned bounds of a rectangle's corners. */
+export function rectBounds(rect) {
+  const pts = corners(rect);
+  const xs = pts.map((p) => p[0]);
+  const ys = pts.map((p) => p[1]);
+  return { x0: Math.min(...xs), y0: Math.min(...ys), x1: Math.max(...xs), y1: Math.max(...ys) };
+}
+
+/**
+ * Whether every corner lies in the image, as the server requires of a saved label (with `eps` image px of
+ * rounding slack, inwards).
+ */
+export function insideImage(rect, width, height, eps = 1e-9) {
+  const b = rectBounds(rect);
+  const img = imageBox(width, height);
+  return b.x0 >= img.x0 - eps && b.y0 >= img.y0 - eps && b.x1 <= img.x1 + eps && b.y1 <= img.y1 + eps;
+}
+
+/**
+ * The centre that keeps `rect` inside the image with the least shift (a dragged label slides along the border);
+ * a rectangle wider (taller) than the image is centred on that axis.
+ * @returns {{cx:number, cy:number}}
+ */
+export function clampCenter(rect, width, height) {
+  const b = rectBounds(rect);
+  const img = imageBox(width, height);
+  const shift = (lo, hi, min, max) => {
+    if (hi - lo > max - min) return (min + max) / 2 - (lo + hi) / 2;
+    if (lo < min) return min - lo;
+    if (hi > max) return max - hi;
+    return 0;
+  };
+  return { cx: rect.cx + shift(b.x0, b.x1, img.x0, img.x1), cy: rect.cy + shift(b.y0, b.y1, img.y0, img.y1) };
+}
+
+/**
+ * For a resize or rotation that started inside the image: the furthest fraction t ∈ [0, 1] of the way from the
+ * start (t = 0) to the pointer (t = 1) at which `make(t)` stays inside, by bisection (the edit stops at the border
+ * rather than leaving the image).
+ * @param {(t:number) => object} make the rectangle at fraction t
+ * @returns {number}
+ */
+export function furthestInside(make, width, height, steps = 24) {
+  if (insideImage(make(1), width, height)) return 1;
+  let lo = 0;
+  let hi = 1;
+  for (let i = 0; i < steps; i++) {
+    const mid = (lo + hi) / 2;
+    if (insideImage(make(mid), width, height)) lo = mid;
+    else hi = mid;
+  }
+  return lo;
+}
+
+/**
+ * The image-px box a "fit" shows: the image, grown to hold every label (one left outside by older data or an
+ * import is then still on screen).
+ * @returns {{x0:number, y0:number, x1:number, y1:number}}
+ */
+export function contentBounds(width, height, rects = []) {
+  const box = imageBox(width, height);
+  for (const r of rects) {
+    const b = rectBounds(r);
+    box.x0 = Math.min(box.x0, b.x0);
+    box.y0 = Math.min(box.y0, b.y0);
+    box.x1 = Math.max(box.x1, b.x1);
+    box.y1 = Math.max(box.y1, b.y1);
+  }
+  return box;
+}
+
+/**
+ * The viewport showing the box `{x0, y0, x1, y1}` (image px) whole and centred in a `viewW`×`viewH` view.
+ * @returns {{scale:number, tx:number, ty:number}}
+ */
+export function fitBox(box, viewW, viewH, margin = 4) {
+  const bw = box.x1 - box.x0;
+  const bh = box.y1 - box.y0;
+  const scale = Math.min(MAX_SCALE, Math.max(MIN_SCALE, Math.min((viewW - 2 * margin) / bw, (viewH - 2 * margin) / bh) || 1));
+  return { scale, tx: viewW / 2 - ((box.x0 + box.x1) / 2) * scale, ty: viewH / 2 - ((box.y0 + box.y1) / 2) * scale };
+}
+
+/** Largest difference (radians, modulo π) between a proposal's θ and a label's grasp θ that still covers it. */
+export const COVER_ANGLE = Math.PI / 9;
+
+/**
+ * The proposals no label already covers: a label covers a proposal when the proposal's centre lies inside it and
+ * their grasp orientations differ by at most `COVER_ANGLE` modulo π. Negative labels count too: the annotator
+ * has said that grasp is bad. So Predict on a labelled scene proposes only what is new.
+ * @param {{x:number, y:number, theta:number}[]} proposals
+ * @param {{cx:number, cy:number, w:number, h:number, angle:number, winding?:number}[]} rects
+ * @returns {object[]} the uncovered proposals, in their order
+ */
+export function uncoveredProposals(proposals, rects, maxAngle = COVER_ANGLE) {
+  return proposals.filter(
+    (p) =>
+      !rects.some((r) => {
+        if (!containsPoint(r, p.x, p.y)) return false;
+        const d = Math.abs(graspAxis(r).theta - p.theta) % Math.PI;
+        return Math.min(d, Math.PI - d) <= maxAngle;
+      }),
+  );
+}
+
+/**
  * The label rectangle a model's grasp proposal `{x, y, theta, width_px}` stands for, such that `graspAxis` (and
  * the server's `RotatedRect::grasp_orientation`: perpendicular to the longest edge, SPEC §4) gives back `theta`.
  * So the long side runs along the jaw axis v = (−sin θ, cos θ): 2·width_px, the gripper's stroke (maximum
@@ -328,28 +495,60 @@ export const HANDLES = Object.freeze([
 ]);
 
 /**
- * Screen positions of the handles of `rect`: resize handles `{name, hx, hy, x, y}` (edge handles are left out
- * when their edge is too short on screen to hold them beside the corners), and `rotate: {x, y, baseX, baseY}`,
- * the rotation knob `ROTATE_OFFSET` px beyond the middle of the v0→v1 edge.
+ * Whether `rect` is small on screen: its short side is under two handle sides, so handles on its corners would
+ * cover it. Small labels get `SMALL_HANDLE_SIZE` corner handles outside the corners and no edge handles.
  */
-export function handlePositions(rect, vp) {
-  const edgeRoom = 3 * HANDLE_SIZE;
-  const handles = [];
-  for (const h of HANDLES) {
-    if (h.hx === 0 && rect.w * vp.scale < edgeRoom) continue;
-    if (h.hy === 0 && rect.h * vp.scale < edgeRoom) continue;
-    const [x, y] = toScreen(vp, ...localToWorld(rect, (h.hx * rect.w) / 2, (h.hy * rect.h) / 2));
-    handles.push({ ...h, x, y });
-  }
-  // The viewport is a uniform scale plus a shift, so image directions are screen directions.
-  const { uy } = frame(rect);
-  const [baseX, baseY] = toScreen(vp, ...localToWorld(rect, 0, -rect.h / 2));
-  const rotate = { x: baseX - uy[0] * ROTATE_OFFSET, y: baseY - uy[1] * ROTATE_OFFSET, baseX, baseY };
-  return { handles, rotate };
+export function isSmall(rect, vp) {
+  return Math.min(rect.w, rect.h) * vp.scale < 2 * HANDLE_SIZE;
 }
 
 /**
- * What a press at screen point `(sx, sy)` would grab on `rect`.
+ * Screen positions of the handles of `rect`: resize handles `{name, hx, hy, x, y}` (edge handles are left out
+ * when their edge is too short on screen to hold them beside the corners, and on small labels), their drawn
+ * `size` and grab radius `hit`, and `rotate: {x, y, baseX, baseY}`, the rotation knob `ROTATE_OFFSET` px beyond
+ * the middle of the v0→v1 edge. A small label's corner handles sit just outside its corners, so that every press
+ * inside it moves it.
+ */
+export function handlePositions(rect, vp) {
+  const small = isSmall(rect, vp);
+  const size = small ? SMALL_HANDLE_SIZE : HANDLE_SIZE;
+  const hit = small ? SMALL_HANDLE_HIT : HANDLE_HIT;
+  const edgeRoom = 3 * HANDLE_SIZE;
+  // The viewport is a uniform scale plus a shift, so image directions are screen directions.
+  const { ux, uy } = frame(rect);
+  const out = small ? size / 2 : 0;
+  const handles = [];
+  for (const h of HANDLES) {
+    if (h.hx === 0 || h.hy === 0) {
+      if (small) continue;
+      if (h.hx === 0 && rect.w * vp.scale < edgeRoom) continue;
+      if (h.hy === 0 && rect.h * vp.scale < edgeRoom) continue;
+    }
+    const [x, y] = toScreen(vp, ...localToWorld(rect, (h.hx * rect.w) / 2, (h.hy * rect.h) / 2));
+    handles.push({
+      ...h,
+      x: x + out * (h.hx * ux[0] + h.hy * uy[0]),
+      y: y + out * (h.hx * ux[1] + h.hy * uy[1]),
+    });
+  }
+  const [baseX, baseY] = toScreen(vp, ...localToWorld(rect, 0, -rect.h / 2));
+  const rotate = { x: baseX - uy[0] * ROTATE_OFFSET, y: baseY - uy[1] * ROTATE_OFFSET, baseX, baseY };
+  return { handles, rotate, size, hit };
+}
+
+/**
+ * How deep (screen px) a screen point lies inside `rect`'s outline: positive inside, 0 on it, negative outside.
+ */
+export function depthInside(rect, vp, sx, sy) {
+  const [lx, ly] = worldToLocal(rect, ...toImage(vp, sx, sy));
+  return Math.min(rect.w / 2 - Math.abs(lx), rect.h / 2 - Math.abs(ly)) * vp.scale;
+}
+
+/**
+ * What a press at screen point `(sx, sy)` would grab on `rect`. Inside the outline, deeper than the outline band
+ * (`OUTLINE_BAND`, or a third of the half short side on thin labels), is always the body: a press there moves
+ * the label, whatever handle is near. On the band and outside, the handles (when asked for), then two px of
+ * slack around the outline (thin boxes stay grabbable at low zoom).
  * @param {object} rect
  * @param {{scale:number, tx:number, ty:number}} vp
  * @param {number} sx
@@ -358,17 +557,18 @@ export function handlePositions(rect, vp) {
  * @returns {null | {type:'rotate'} | {type:'scale', hx:number, hy:number, name:string} | {type:'move'}}
  */
 export function hitTest(rect, vp, sx, sy, withHandles = false) {
+  const depth = depthInside(rect, vp, sx, sy);
+  const band = Math.min(OUTLINE_BAND, (Math.min(rect.w, rect.h) * vp.scale) / 6);
+  if (depth > band) return { type: 'move' };
   if (withHandles) {
-    const { handles, rotate } = handlePositions(rect, vp);
+    const { handles, rotate, hit } = handlePositions(rect, vp);
     if (Math.hypot(sx - rotate.x, sy - rotate.y) <= HANDLE_HIT) return { type: 'rotate' };
     // Corners come before edges in HANDLES, so a corner wins where the two overlap.
     for (const h of handles) {
-      if (Math.hypot(sx - h.x, sy - h.y) <= HANDLE_HIT) return { type: 'scale', hx: h.hx, hy: h.hy, name: h.name };
+      if (Math.hypot(sx - h.x, sy - h.y) <= hit) return { type: 'scale', hx: h.hx, hy: h.hy, name: h.name };
     }
   }
-  const [x, y] = toImage(vp, sx, sy);
-  // Two screen pixels of slack make thin boxes grabbable at low zoom.
-  return containsPoint(rect, x, y, 2 / vp.scale) ? { type: 'move' } : null;
+  return depth >= -2 ? { type: 'move' } : null;
 }
 
 /**
@@ -510,12 +710,14 @@ export class History {
 /**
  * The editor's "canvas": owns the rectangles, the selection, one viewport shared by every attached view, and the
  * drag state machine. Events (payloads carry `target` where there is one):
- *  - `object:added`, `object:removed`, `object:modified` (once per finished drag, nudge or `modify`);
+ *  - `object:added` (once per `add`, once per `addAll` with `targets`), `object:removed`, `object:modified`
+ *    (once per finished drag, nudge or `modify`);
  *  - `object:moving`, `object:scaling`, `object:rotating` on every pointer move of a drag;
  *  - `selection:created`, `selection:updated`, `selection:cleared`;
  *  - `viewport:changed`;
+ *  - `object:drawing` on every pointer move of a drag that draws a new label (`drag.preview` holds it);
  *  - `proposals:changed` when the model's proposal overlay is replaced, and `proposal:picked` (`index`,
- *    `proposal`) when one is clicked (a press and release without a drag; a drag from one pans).
+ *    `proposal`) when one is clicked (a press and release without a drag; a drag from one draws).
  * `setObjects` (loading, undo) replaces the list without add/remove events: it is not a user edit.
  * Proposals are not objects: they cannot be selected or edited, only drawn, clicked and replaced.
  */
@@ -538,6 +740,12 @@ export class GraspCanvas extends Emitter {
     this.viewportTouched = false;
     /** The model's grasp proposals `{x, y, theta, score, width_px}` (image px, radians), drawn over the image. */
     this.proposals = [];
+    /** The class a drag on empty image draws. */
+    this.drawKind = 'positive';
+    /** True while Space is held: a left drag then pans (the page sets it from its key events). */
+    this.spaceHeld = false;
+    /** The pointer over a view, `{view, x, y}` in that view's screen px, or null when it is over none. */
+    this.pointer = null;
   }
 
   /** Replaces the proposal overlay (an empty list clears it) and redraws. */
@@ -576,6 +784,22 @@ export class GraspCanvas extends Emitter {
     this.emit('object:added', { target: obj });
     if (select) this.setActive(obj);
     this.renderAll();
+    return obj;
+  }
+
+  /** Adds several rectangles as one edit (one `object:added` with `targets`, so one undo step); selects the last. */
+  addAll(objs, { select = true } = {}) {
+    if (!objs.length) return objs;
+    this.objects.push(...objs);
+    this.emit('object:added', { target: objs[objs.length - 1], targets: objs });
+    if (select) this.setActive(objs[objs.length - 1]);
+    this.renderAll();
+    return objs;
+  }
+
+  /** Moves `obj` (by the least shift) so that it lies inside the image; no event (callers emit their own). */
+  keepInside(obj) {
+    obj.set(clampCenter(obj, this.imageWidth, this.imageHeight));
     return obj;
   }
 
@@ -630,10 +854,14 @@ export class GraspCanvas extends Emitter {
     this.renderAll();
   }
 
-  /** Fits the whole image into a `viewW`×`viewH` view and forgets earlier zoom/pan. */
+  /**
+   * Fits the whole image, and every label even one outside it, into a `viewW`×`viewH` view and forgets earlier
+   * zoom/pan.
+   */
   fit(viewW, viewH) {
     this.viewportTouched = false;
-    this.setViewport(fitViewport(this.imageWidth, this.imageHeight, viewW, viewH), false);
+    const box = contentBounds(this.imageWidth, this.imageHeight, this.objects);
+    this.setViewport(fitBox(box, viewW, viewH), false);
   }
 
   /** Zooms the shared viewport about a screen point. */
@@ -673,36 +901,52 @@ export class GraspCanvas extends Emitter {
 
   /** The cursor a pointer at this screen point should show. */
   cursorAt(sx, sy) {
-    if (this.drag) return this.drag.mode === 'pan' ? 'grabbing' : cursorFor(this.drag.hit, this.drag.target);
+    if (this.drag?.mode === 'pan') return 'grabbing';
+    if (this.drag?.mode === 'draw') return 'crosshair';
+    if (this.drag) return cursorFor(this.drag.hit, this.drag.target);
+    if (this.spaceHeld) return 'grab';
     const found = this.pick(sx, sy);
     if (found?.proposal !== undefined) return 'copy';
-    return found ? cursorFor(found.hit, found.target) : 'default';
+    return found ? cursorFor(found.hit, found.target) : 'crosshair';
   }
 
   /**
-   * Starts a drag at a screen point. Left button: a handle of the selection resizes/rotates, a body selects
-   * and moves, a proposal pans unless released without moving (then it is picked), empty space clears the
-   * selection and pans. Middle button always pans.
+   * The rectangle whose body is under a screen point, ignoring handles (Alt+press): the selection first, then
+   * the topmost.
+   * @returns {{target: GraspRect, hit: {type:'move'}} | null}
+   */
+  bodyAt(sx, sy) {
+    const order = this.selected ? [this.selected, ...[...this.objects].reverse()] : [...this.objects].reverse();
+    const target = order.find((r) => hitTest(r, this.viewport, sx, sy, false));
+    return target ? { target, hit: { type: 'move' } } : null;
+  }
+
+  /**
+   * Starts a drag at a screen point. Left button: a handle of the selection resizes/rotates, a body selects and
+   * moves (with Alt, any press on a body moves), a proposal is picked when released without moving, and empty
+   * image (or a proposal, dragged) clears the selection and draws a new label. Middle button, or the left one
+   * with Space held, pans.
    * @param {number} sx
    * @param {number} sy
-   * @param {{button?:number, view?:string}} [opts]
+   * @param {{button?:number, view?:string, alt?:boolean}} [opts]
    */
-  pointerDown(sx, sy, { button = 0, view = null } = {}) {
+  pointerDown(sx, sy, { button = 0, view = null, alt = false } = {}) {
     const base = { startScreen: [sx, sy], startImage: toImage(this.viewport, sx, sy), view, started: false };
-    const found = button === 0 ? this.pick(sx, sy) : null;
-    if (found?.proposal !== undefined) {
-      this.drag = { ...base, mode: 'pan', startViewport: { ...this.viewport }, proposal: found.proposal };
+    if (button !== 0 || this.spaceHeld) {
+      this.drag = { ...base, mode: 'pan', startViewport: { ...this.viewport } };
       return;
     }
-    if (!found) {
-      if (button === 0) this.setActive(null);
-      this.drag = { ...base, mode: 'pan', startViewport: { ...this.viewport } };
+    const found = alt ? this.bodyAt(sx, sy) : this.pick(sx, sy);
+    if (!found || found.proposal !== undefined) {
+      this.setActive(null);
+      this.drag = { ...base, mode: 'draw', proposal: found?.proposal, preview: null };
       return;
     }
     const { target, hit } = found;
     this.setActive(target);
     const mode = hit.type;
     const drag = { ...base, mode, hit, target, start: target.toJSON() };
+    drag.startInside = insideImage(drag.start, this.imageWidth, this.imageHeight, 1e-6);
     if (mode === 'scale') {
       // Keep the grab offset: the handle follows the pointer without jumping to it.
       const [hx, hy] = localToWorld(target, (hit.hx * target.w) / 2, (hit.hy * target.h) / 2);
@@ -712,7 +956,8 @@ export class GraspCanvas extends Emitter {
   }
 
   /**
-   * Continues the drag (or only reports the hover cursor when none is in progress).
+   * Continues the drag (or only reports the hover cursor when none is in progress). Moves slide along the image
+   * border; resizes and rotations that started inside stop at it.
    * @param {number} sx
    * @param {number} sy
    * @param {{shift?:boolean}} [opts] Shift snaps rotation to 15°
@@ -730,17 +975,41 @@ export class GraspCanvas extends Emitter {
       return 'grabbing';
     }
     const p = toImage(this.viewport, sx, sy);
+    const W = this.imageWidth;
+    const H = this.imageHeight;
+    if (drag.mode === 'draw') {
+      if (Math.hypot(sx - sx0, sy - sy0) < DRAW_THRESHOLD) {
+        drag.preview = null;
+        this.renderAll();
+        return 'crosshair';
+      }
+      const preview = drawnGrasp(drag.startImage, p);
+      drag.preview = { ...preview, ...clampCenter(preview, W, H), kind: this.drawKind };
+      this.emit('object:drawing', { preview: drag.preview, view: drag.view });
+      this.renderAll();
+      return 'crosshair';
+    }
     const { target, start } = drag;
     let event;
     if (drag.mode === 'move') {
-      target.set({ cx: start.cx + p[0] - drag.startImage[0], cy: start.cy + p[1] - drag.startImage[1] });
+      const moved = { ...start, cx: start.cx + p[0] - drag.startImage[0], cy: start.cy + p[1] - drag.startImage[1] };
+      target.set(clampCenter(moved, W, H));
       event = 'object:moving';
     } else if (drag.mode === 'scale') {
       const to = [p[0] + drag.grabOffset[0], p[1] + drag.grabOffset[1]];
-      target.set(resizeRect(start, drag.hit.hx, drag.hit.hy, to));
+      const from = localToWorld(start, (drag.hit.hx * start.w) / 2, (drag.hit.hy * start.h) / 2);
+      const at = (t) => resizeRect(start, drag.hit.hx, drag.hit.hy, [from[0] + (to[0] - from[0]) * t, from[1] + (to[1] - from[1]) * t]);
+      target.set(at(drag.startInside ? furthestInside(at, W, H) : 1));
       event = 'object:scaling';
     } else {
-      target.set({ angle: rotationAngle(start, drag.startImage, p, shift) });
+      const angle = rotationAngle(start, drag.startImage, p, shift);
+      let turn = normalizeAngle(angle - start.angle);
+      if (drag.startInside && !insideImage({ ...start, angle }, W, H)) {
+        // Stop at the border; with Shift the turn drops to the last whole snap step that fits.
+        turn *= furthestInside((t) => ({ ...start, angle: start.angle + turn * t }), W, H);
+        if (shift) turn = Math.trunc(turn / SNAP_STEP) * SNAP_STEP;
+      }
+      target.set({ angle: start.angle + turn });
       event = 'object:rotating';
     }
     drag.changed = JSON.stringify(target.toJSON()) !== JSON.stringify(start);
@@ -750,8 +1019,8 @@ export class GraspCanvas extends Emitter {
   }
 
   /**
-   * Ends the drag; emits exactly one `object:modified` when the drag changed its rectangle, or
-   * `proposal:picked` when a proposal was pressed and released without a drag.
+   * Ends the drag; emits exactly one `object:modified` when the drag changed its rectangle, `object:added` when
+   * it drew one, or `proposal:picked` when a proposal was pressed and released without a drag.
    */
   pointerUp() {
     const drag = this.drag;
@@ -759,11 +1028,28 @@ export class GraspCanvas extends Emitter {
     this.drag = null;
     const proposal = drag.proposal === undefined || drag.started ? undefined : this.proposals[drag.proposal];
     if (proposal) this.emit('proposal:picked', { index: drag.proposal, proposal, view: drag.view });
+    if (drag.mode === 'draw' && drag.preview) {
+      this.add(new GraspRect(drag.preview));
+      return;
+    }
     if (drag.changed) {
       const action = { move: 'drag', scale: 'scale', rotate: 'rotate' }[drag.mode];
       this.emit('object:modified', { target: drag.target, action, view: drag.view });
     }
     this.renderAll();
+  }
+
+  /**
+   * Selects the next (`step` 1) or previous (-1) label, wrapping around; the first or last when none is selected.
+   * @returns {GraspRect|null}
+   */
+  cycleSelection(step = 1) {
+    const n = this.objects.length;
+    if (!n) return null;
+    const i = this.selectedIndex;
+    const next = i < 0 ? (step > 0 ? 0 : n - 1) : (((i + step) % n) + n) % n;
+    this.setActive(this.objects[next]);
+    return this.selected;
   }
 
   /** Redraws every attached view (all of them show the same labels, so all change together). */
@@ -879,6 +1165,7 @@ export class CanvasView {
     if (this.placeholder) this.#drawPlaceholder(); // under the labels, which matter more
     for (const p of owner.proposals) this.#drawProposal(p, vp); // under the labels too: those are the work
     for (const obj of owner.objects) this.#drawRect(obj, vp, obj === owner.selected);
+    if (owner.drag?.mode === 'draw' && owner.drag.preview) this.#drawRect(owner.drag.preview, vp, true, true);
     if (owner.selected) this.#drawHandles(owner.selected, vp);
     if (owner.drag?.mode === 'rotate' && owner.drag.started) this.#drawAngle(owner.drag.target, vp);
   }
@@ -898,10 +1185,12 @@ export class CanvasView {
     ctx.setLineDash([]);
   }
 
-  #drawRect(obj, vp, selected) {
+  /** A label (or, `dashed`, the one a drag is drawing). */
+  #drawRect(obj, vp, selected, dashed = false) {
     const ctx = this.ctx;
     const color = COLORS[obj.kind] ?? COLORS.positive;
-    const pts = obj.corners().map(([x, y]) => toScreen(vp, x, y));
+    const pts = corners(obj).map(([x, y]) => toScreen(vp, x, y));
+    ctx.setLineDash(dashed ? [5, 3] : []);
     ctx.beginPath();
     pts.forEach(([x, y], i) => (i ? ctx.lineTo(x, y) : ctx.moveTo(x, y)));
     ctx.closePath();
@@ -915,6 +1204,7 @@ export class CanvasView {
     ctx.lineWidth = width;
     ctx.strokeStyle = color.stroke;
     ctx.stroke();
+    ctx.setLineDash([]);
     // A dot on corner 0 shows where the corner order starts (v0→v1 is a gripper plate in Cornell data).
     ctx.beginPath();
     ctx.arc(pts[0][0], pts[0][1], 2.5, 0, TAU);
@@ -985,7 +1275,7 @@ export class CanvasView {
 
   #drawHandles(obj, vp) {
     const ctx = this.ctx;
-    const { handles, rotate } = handlePositions(obj, vp);
+    const { handles, rotate, size } = handlePositions(obj, vp);
     ctx.lineWidth = 1;
     ctx.strokeStyle = '#111';
     ctx.fillStyle = '#f2f2f2';
@@ -995,7 +1285,7 @@ export class CanvasView {
     ctx.strokeStyle = '#f2f2f2';
     ctx.stroke();
     ctx.strokeStyle = '#111';
-    const s = HANDLE_SIZE;
+    const s = size;
     for (const h of handles) {
       ctx.fillRect(h.x - s / 2, h.y - s / 2, s, s);
       ctx.strokeRect(h.x - s / 2, h.y - s / 2, s, s);
@@ -1006,11 +1296,11 @@ export class CanvasView {
     ctx.stroke();
   }
 
-  /** The live angle (degrees, the v0→v1 edge) beside the rotation knob while rotating. */
+  /** The live grasp θ (SPEC §2, degrees in [0, 180), as the info panel shows it) beside the knob while rotating. */
   #drawAngle(obj, vp) {
     const ctx = this.ctx;
     const { rotate } = handlePositions(obj, vp);
-    const text = `${((obj.angle * 180) / Math.PI).toFixed(1)}°`;
+    const text = `θ ${((graspAxis(obj).theta * 180) / Math.PI).toFixed(1)}°`;
     ctx.font = '12px system-ui, sans-serif';
     const w = ctx.measureText(text).width + 10;
     const x = Math.min(Math.max(2, rotate.x + 12), this.width - w - 2);
@@ -1054,11 +1344,16 @@ export class CanvasView {
       } catch {
         // synthetic events (tests) have no active pointer to capture; the drag still works inside the canvas
       }
-      owner.pointerDown(...this.#point(e), { button: e.button, view: this.name });
+      owner.pointerDown(...this.#point(e), { button: e.button, view: this.name, alt: e.altKey });
       el.style.cursor = owner.cursorAt(...this.#point(e));
     });
     el.addEventListener('pointermove', (e) => {
+      owner.pointer = { view: this.name, x: this.#point(e)[0], y: this.#point(e)[1] };
       el.style.cursor = owner.pointerMove(...this.#point(e), { shift: e.shiftKey });
+    });
+    // Where `1`/`2` put a new label: only while the pointer is over a view.
+    el.addEventListener('pointerleave', () => {
+      if (owner.pointer?.view === this.name) owner.pointer = null;
     });
     const end = (e) => {
       if (el.hasPointerCapture?.(e.pointerId)) el.releasePointerCapture(e.pointerId);

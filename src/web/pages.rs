@@ -55,6 +55,7 @@ const STATIC: &[(&str, &str, &str)] = &[
     embed!("annotator-commands.js", JS),
     embed!("annotator-dom.js", JS),
     embed!("annotator-filters.js", JS),
+    embed!("annotator-logic.js", JS),
     embed!("annotator-models.js", JS),
     embed!("annotator-panel.js", JS),
     embed!("annotator-proposals.js", JS),
@@ -65,15 +66,31 @@ const STATIC: &[(&str, &str, &str)] = &[
     embed!("annotator-tree.js", JS),
     embed!("editor.js", JS),
     embed!("annotator.css", "text/css; charset=utf-8"),
+    embed!("favicon.svg", "image/svg+xml"),
 ];
 
 /// `GET /static/{file}`.
 pub async fn asset(Path(file): Path<String>) -> Result<Response, AppError> {
-    let (_, mime, body) = STATIC
+    let (name, mime, body) = STATIC
         .iter()
         .find(|(name, _, _)| *name == file)
         .ok_or_else(|| AppError::not_found(format!("no static file {file:?}")))?;
-    Ok(([(header::CONTENT_TYPE, *mime), (header::CACHE_CONTROL, "no-cache")], *body).into_response())
+    let body = dev_override(name).unwrap_or_else(|| (*body).to_owned());
+    Ok(([(header::CONTENT_TYPE, *mime), (header::CACHE_CONTROL, "no-cache")], body).into_response())
+}
+
+/// Debug builds only: with `GRASPLAB_STATIC_DIR` set, the embedded file `name` is read from that
+/// folder instead, so the annotator's scripts can be edited and reloaded without a rebuild.
+/// Only names of [`STATIC`] get here, so nothing else on disk can be served.
+#[cfg(debug_assertions)]
+fn dev_override(name: &str) -> Option<String> {
+    let dir = std::env::var_os("GRASPLAB_STATIC_DIR")?;
+    std::fs::read_to_string(std::path::Path::new(&dir).join(name)).ok()
+}
+
+#[cfg(not(debug_assertions))]
+fn dev_override(_name: &str) -> Option<String> {
+    None
 }
 
 #[cfg(test)]

@@ -161,7 +161,7 @@ test('scoreColor runs from magenta to cyan and clamps', () => {
   assert.equal(scoreColor(Number.NaN), scoreColor(0));
 });
 
-test('GraspCanvas: a click on a proposal picks it; a drag from it pans; the selection keeps its handles', () => {
+test('GraspCanvas: a click on a proposal picks it; a drag from it draws; the selection keeps its handles', () => {
   const c = new GraspCanvas({ width: 400, height: 300 });
   const picked = [];
   const changed = [];
@@ -179,14 +179,16 @@ test('GraspCanvas: a click on a proposal picks it; a drag from it pans; the sele
   assert.equal(picked[0].proposal, g);
   assert.equal(c.objects.length, 0, 'picking adds nothing by itself');
 
+  // A drag from a proposal is no click: it draws a label, as on empty image; it leaves the viewport alone.
   c.pointerDown(104, 100);
   c.pointerMove(130, 120);
   c.pointerUp();
   assert.equal(picked.length, 1, 'a drag is no click');
-  assert.deepEqual(c.viewport, { scale: 1, tx: 26, ty: 20 });
+  assert.deepEqual(c.viewport, { scale: 1, tx: 0, ty: 0 });
+  assert.equal(c.objects.length, 1, 'the drag drew a label');
+  c.remove(c.objects[0]);
 
   // A label body under the line loses to the proposal, unless it is the selected label.
-  c.setViewport({ scale: 1, tx: 0, ty: 0 });
   const rect = new GraspRect({ cx: 100, cy: 100, w: 30, h: 20 });
   c.add(rect, { select: false });
   c.pointerDown(104, 100);

@@ -50,6 +50,39 @@ async fn labels_round_trip_with_versions() {
     assert_eq!(v2["labels"].as_array().unwrap().len(), 1);
 }
 
+/// A label's `angle` is the direction of its v0→v1 edge as a line, in [0, π) like every angle
+/// the API reports (README, SPEC §2): an edge pointing left and a little up (atan2 ≈ −π) reads
+/// as nearly 0, one pointing straight up (atan2 = −π/2) as π/2; the corners keep their order.
+#[tokio::test]
+async fn label_angle_is_reported_in_zero_to_pi() {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let server = Server::new();
+    let id = ridge_scene(&server).await["id"].as_i64().unwrap();
+    let uri = format!("/api/scenes/{id}/labels");
+    // v0→v1 = (−30, −0.3): atan2 gives −π + 0.01; the rectangle is 10 px tall.
+    let (e, len) = ([-30.0f64, -0.3f64], 30.0f64.hypot(0.3));
+    let n = [-e[1] / len * 10.0, e[0] / len * 10.0];
+    let p0 = [50.0, 30.0];
+    let p1 = [p0[0] + e[0], p0[1] + e[1]];
+    let left = json!([p0, p1, [p1[0] + n[0], p1[1] + n[1]], [p0[0] + n[0], p0[1] + n[1]]]);
+    let up = json!([[60.0, 40.0], [60.0, 20.0], [70.0, 20.0], [70.0, 40.0]]);
+    let body = json!({"version": 0, "labels": [
+        {"class": "positive", "points": left},
+        {"class": "negative", "points": up},
+    ]});
+    let saved = server.json("PUT", &uri, &body).await;
+    assert_eq!(saved.status, StatusCode::OK, "{}", String::from_utf8_lossy(&saved.body));
+    let got = server.get(&uri).await.json();
+    let angle = |i: usize| got["labels"][i]["angle"].as_f64().unwrap();
+    assert!((angle(0) - (0.3f64 / 30.0).atan()).abs() < 1e-9, "{}", angle(0));
+    assert!((angle(1) - FRAC_PI_2).abs() < 1e-9, "{}", angle(1));
+    for l in got["labels"].as_array().unwrap() {
+        let a = l["angle"].as_f64().unwrap();
+        assert!((0.0..PI).contains(&a), "{l}");
+    }
+    assert_eq!(got["labels"][0]["points"], left, "the corner order is kept");
+}
+
 #[tokio::test]
 async fn stale_version_is_a_conflict_and_changes_nothing() {
     let server = Server::new();
