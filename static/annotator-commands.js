@@ -1,51 +1,79 @@
-/** The commands behind the toolbar's `data-action` buttons and the keyboard shortcuts. */
-import { GraspRect, toImage } from './editor.js';
+/**
+ * The commands behind the toolbar's `data-action` buttons and the keyboard shortcuts (the `?` dialog in
+ * templates/index.html lists them; keep the two in step).
+ */
+import { DEFAULT_GRASP, GraspRect, clampCenter, toImage } from './editor.js';
 import { api } from './annotator-api.js';
 import { $, say } from './annotator-dom.js';
 import { acceptProposals, predict, showProposals } from './annotator-proposals.js';
-import { fitViews, info, refresh, restore, saver, showLabels, tree } from './annotator-scene.js';
+import { nextOpenScene } from './annotator-logic.js';
+import { fitViews, info, refresh, restore, saver, selectScene, showLabels, stepScene, tree } from './annotator-scene.js';
 import { canvas, page, undoStack, views } from './annotator-state.js';
 import { STATUS_TEXT } from './annotator-tree.js';
 
-/** Size of a label made by the add buttons, image px. */
-const NEW_LABEL = { w: 60, h: 30 };
+/** Zoom step of the `+` and `-` keys. */
+const ZOOM_STEP = 1.25;
 
-/** Adds a default-sized label of `kind` in the middle of the current view, kept inside the image. */
+/**
+ * Adds a grasp-sized label of `kind` at the pointer when it is over a view (keys `1`/`2`), else in the middle of
+ * the current view (the toolbar's buttons), kept inside the image.
+ */
 function addLabel(kind) {
   if (!page.scene) return;
-  const view = page.lastView ?? views.depth;
-  const [x, y] = toImage(canvas.viewport, view.width / 2, view.height / 2);
-  const clamp = (v, half, size) => (size - 1 < 2 * half ? (size - 1) / 2 : Math.min(Math.max(v, half), size - 1 - half));
-  const rect = new GraspRect({
-    cx: clamp(x, NEW_LABEL.w / 2, page.scene.width),
-    cy: clamp(y, NEW_LABEL.h / 2, page.scene.height),
-    w: NEW_LABEL.w,
-    h: NEW_LABEL.h,
-    kind,
-  });
+  const at = canvas.pointer && views[canvas.pointer.view] ? canvas.pointer : null;
+  const view = at ? views[at.view] : (page.lastView ?? views.depth);
+  const [x, y] = at ? toImage(canvas.viewport, at.x, at.y) : toImage(canvas.viewport, view.width / 2, view.height / 2);
+  const rect = new GraspRect({ cx: x, cy: y, w: DEFAULT_GRASP.w, h: DEFAULT_GRASP.h, kind });
+  rect.set(clampCenter(rect, page.scene.width, page.scene.height));
   canvas.add(rect); // emits object:added → commit
 }
 
+/** Nudges the selection by whole pixels; it stops at the image border like a drag. */
 function nudge(dx, dy) {
   const rect = canvas.selected;
-  if (rect) canvas.modify(rect, { cx: rect.cx + dx, cy: rect.cy + dy }, 'nudge');
+  if (!rect) return;
+  const moved = clampCenter({ ...rect.toJSON(), cx: rect.cx + dx, cy: rect.cy + dy }, canvas.imageWidth, canvas.imageHeight);
+  canvas.modify(rect, moved, 'nudge');
 }
 
-async function markStatus(status) {
+/** Zooms all views about the middle of the view the pointer was last over. */
+function zoom(factor) {
   if (!page.scene) return;
+  const view = page.lastView ?? views.depth;
+  canvas.zoomAt(view.width / 2, view.height / 2, factor);
+}
+
+/** "Done & next": marks the scene done, then opens the next scene in the tree that is not done yet. */
+async function doneAndNext() {
+  if (!page.scene) return;
+  const id = page.scene.id;
+  if (!(await markStatus('done'))) return;
+  const next = nextOpenScene(tree.order(), tree.scenes, id);
+  if (next === null) {
+    say('Marked done; every scene after this one is done too.', 'ok');
+    return;
+  }
+  await selectScene(next).catch(() => {});
+}
+
+/** Sets the scene's status (after saving its labels); resolves whether it did. */
+async function markStatus(status) {
+  if (!page.scene) return false;
   if ((saver.dirty || saver.inFlight) && !(await saver.save())) {
     say('Save the labels first (see above), then mark the scene.', 'warn');
-    return;
+    return false;
   }
   try {
     const fresh = await api('PUT', `/api/scenes/${page.scene.id}/status`, { status });
-    if (page.scene?.id !== fresh.id) return;
-    page.scene = { ...page.scene, ...fresh };
     tree.update(fresh);
+    if (page.scene?.id !== fresh.id) return false;
+    page.scene = { ...page.scene, ...fresh };
     refresh();
     say(`“${fresh.name}” marked ${STATUS_TEXT[fresh.status] ?? fresh.status}.`, 'ok');
+    return true;
   } catch (err) {
     say(`Cannot change the status: ${err.message}`, 'error');
+    return false;
   }
 }
 
@@ -53,7 +81,7 @@ async function reloadTheirs() {
   if (!page.scene) return;
   const version = saver.conflict?.version;
   const ok = window.confirm(
-    `Discard your unsaved changes to “${page.scene.name}” and load the labels saved elsewhere` +
+    `Discard your unsaved changes to “${page.scene.name}” and load the labels saved elsewhere (another tab or annotator)` +
       `${version == null ? '' : ` (version ${version})`}?`,
   );
   if (!ok) return;
@@ -100,6 +128,11 @@ const commands = {
     if (state) restore(state);
   },
   'mark-done': () => markStatus('done'),
+  'done-next': doneAndNext,
+  'next-scene': () => stepScene(1),
+  'previous-scene': () => stepScene(-1),
+  'zoom-in': () => zoom(ZOOM_STEP),
+  'zoom-out': () => zoom(1 / ZOOM_STEP),
   'mark-in-progress': () => markStatus('in_progress'),
   'conflict-reload': reloadTheirs,
   'conflict-keep': async () => {
@@ -133,7 +166,18 @@ function isTyping(target) {
   return target.tagName === 'INPUT' && !['range', 'button', 'checkbox', 'radio', 'submit', 'reset'].includes(target.type);
 }
 
+/** True when the key event belongs to the scene tree (it walks its own list with the arrows). */
+function inTree(target) {
+  return target instanceof HTMLElement && !!target.closest('#tree');
+}
+
+/** Space held: a left drag pans. Released or the window left: drags draw again. */
+export function onKeyUp(e) {
+  if (e.key === ' ') canvas.spaceHeld = false;
+}
+
 export function onKeyDown(e) {
+  if (e.defaultPrevented) return; // a widget (the tree, the info panel) handled it
   const mod = e.ctrlKey || e.metaKey;
   const key = e.key.length === 1 ? e.key.toLowerCase() : e.key;
   if (mod && key === 's') {
@@ -144,11 +188,18 @@ export function onKeyDown(e) {
   }
   if (key === 'Escape') {
     if (!$('#shortcuts').hidden) toggleHelp(false);
-    else if (isTyping(e.target)) e.target.blur();
-    else canvas.setActive(null);
+    else if (isTyping(e.target)) {
+      info.show(); // Esc leaves the field without applying what was typed
+      e.target.blur();
+    } else canvas.setActive(null);
     return;
   }
   if (isTyping(e.target)) return;
+  if (mod && key === 'Enter') {
+    e.preventDefault();
+    run('done-next');
+    return;
+  }
   if (mod && key === 'z') {
     e.preventDefault();
     run(e.shiftKey ? 'redo' : 'undo');
@@ -160,6 +211,23 @@ export function onKeyDown(e) {
     return;
   }
   if (mod || e.altKey) return;
+  if (key === ' ') {
+    // Space+drag pans; on a focused button Space keeps its meaning (press it).
+    if (e.target instanceof HTMLElement && e.target.closest('button, summary, [role="treeitem"]')) return;
+    e.preventDefault();
+    canvas.spaceHeld = true;
+    return;
+  }
+  if (key === 'Tab') {
+    // Tab walks the labels while the views have the keys; from a control it moves focus as usual.
+    if (e.target instanceof HTMLElement && e.target !== document.body) return;
+    if (!canvas.objects.length) return;
+    e.preventDefault();
+    canvas.cycleSelection(e.shiftKey ? -1 : 1);
+    refresh();
+    return;
+  }
+  if (inTree(e.target)) return;
   const arrows = { ArrowLeft: [-1, 0], ArrowRight: [1, 0], ArrowUp: [0, -1], ArrowDown: [0, 1] };
   if (key in arrows) {
     if (!canvas.selected || e.target.type === 'range') return; // a focused slider keeps its arrows
@@ -177,6 +245,13 @@ export function onKeyDown(e) {
     0: 'fit',
     f: 'fit',
     p: 'predict',
+    '+': 'zoom-in',
+    '=': 'zoom-in',
+    '-': 'zoom-out',
+    d: 'next-scene',
+    PageDown: 'next-scene',
+    a: 'previous-scene',
+    PageUp: 'previous-scene',
   };
   if (key in keys) {
     e.preventDefault();

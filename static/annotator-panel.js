@@ -1,5 +1,9 @@
-/** The info panel under the views: type the selected rectangle's centre, size and angle. */
-import { MIN_SIZE, graspAxis } from './editor.js';
+/**
+ * The info panel under the views: type the selected rectangle's centre, size and grasp θ. θ is the grasp
+ * orientation of SPEC §2/§4 (the closing axis, perpendicular to the longest edge) in [0°, 180°), the one angle
+ * the page shows; the rotation badge shows the same number.
+ */
+import { MIN_SIZE, angleForGraspTheta, clampCenter, graspAxis } from './editor.js';
 import { $ } from './annotator-dom.js';
 
 /** Shows the selection's geometry and applies typed values as one undoable edit each. */
@@ -17,15 +21,17 @@ export class InfoPanel {
       cy: form.elements.namedItem('cy'),
       w: form.elements.namedItem('w'),
       h: form.elements.namedItem('h'),
-      angle: form.elements.namedItem('angle'),
+      theta: form.elements.namedItem('theta'),
     };
     form.addEventListener('submit', (e) => e.preventDefault());
     form.addEventListener('change', (e) => this.apply(e.target));
     form.addEventListener('keydown', (e) => {
       if (e.key === 'Enter' && e.target.name in this.fields) {
+        // Enter commits and hands the keys back to the views: Ctrl+Z then undoes this edit, not the field's text.
         e.preventDefault();
+        e.stopPropagation();
         this.apply(e.target);
-        e.target.select?.();
+        e.target.blur();
       }
     });
   }
@@ -39,7 +45,6 @@ export class InfoPanel {
     $('#info-index').textContent = rect ? `#${index + 1} of ${this.canvas.objects.length}` : 'no selection';
     if (!rect) {
       for (const [key, el] of Object.entries(this.fields)) if (key !== 'kind') el.value = '';
-      $('#info-grasp').textContent = '';
       return;
     }
     this.fields.kind.value = rect.kind;
@@ -47,11 +52,11 @@ export class InfoPanel {
     this.fields.cy.value = fmt(rect.cy);
     this.fields.w.value = fmt(rect.w);
     this.fields.h.value = fmt(rect.h);
-    this.fields.angle.value = fmt((rect.angle * 180) / Math.PI);
-    $('#info-grasp').textContent = rect.kind === 'positive' ? `grasp θ ${fmt((graspAxis(rect).theta * 180) / Math.PI)}°` : '';
+    // Rounded to 0.1° and kept under 180 (179.96° would round up to 180).
+    this.fields.theta.value = fmt(Math.min(179.9, (graspAxis(rect).theta * 180) / Math.PI));
   }
 
-  /** Applies one field; an unreadable number puts the current value back. */
+  /** Applies one field; an unreadable number puts the current value back. The label stays inside the image. */
   apply(input) {
     const rect = this.canvas.selected;
     const key = input?.name;
@@ -70,8 +75,10 @@ export class InfoPanel {
       cy: { cy: value },
       w: { w: Math.max(MIN_SIZE, value) }, // a typed size keeps the centre
       h: { h: Math.max(MIN_SIZE, value) },
-      angle: { angle: (value * Math.PI) / 180 },
+      theta: { angle: angleForGraspTheta(rect, (value * Math.PI) / 180) },
     }[key];
-    if (!this.canvas.modify(rect, props, 'info')) this.show();
+    const next = { ...rect.toJSON(), ...props };
+    const inside = clampCenter(next, this.canvas.imageWidth, this.canvas.imageHeight);
+    if (!this.canvas.modify(rect, { ...props, ...inside }, 'info')) this.show();
   }
 }

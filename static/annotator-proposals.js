@@ -1,8 +1,11 @@
 /**
  * The server's models and "predict": the toolbar's model selector, the live score of the selected label, and
- * multigrasp proposals drawn over the views and turned into labels by a click.
+ * multigrasp proposals drawn over the views and turned into labels by a click. A proposal's score is the one
+ * `/classify` gives its pose (the server's default method scores that way), so the score a hover shows is the
+ * live score the label gets once accepted; proposals a label already covers are left out.
  */
-import { GraspRect, proposalRect } from './editor.js';
+import { GraspRect, proposalRect, uncoveredProposals } from './editor.js';
+import { scoreText } from './annotator-logic.js';
 import { api } from './annotator-api.js';
 import { $, say } from './annotator-dom.js';
 import { chooseModel, modelFits } from './annotator-models.js';
@@ -117,12 +120,15 @@ export async function predict() {
   try {
     const data = await api('POST', `/api/scenes/${id}/multigrasp`, { model });
     if (token !== page.loadToken) return; // another scene meanwhile: its views are not these grasps'
-    const grasps = (data.grasps ?? []).filter((g) => [g.x, g.y, g.theta, g.width_px].every(Number.isFinite));
+    const found = (data.grasps ?? []).filter((g) => [g.x, g.y, g.theta, g.width_px].every(Number.isFinite));
+    const grasps = uncoveredProposals(found, canvas.objects);
     showProposals(grasps);
     const ms = Math.round(data.timings_ms?.total ?? performance.now() - started);
     const n = grasps.length;
-    const hint = n ? ' — click one (or “Accept all”) to label it' : '';
-    say(`${n} grasp${n === 1 ? '' : 's'} in ${ms} ms (${data.model ?? model})${hint}.`, n ? 'ok' : 'info');
+    const covered = found.length - n;
+    const left = covered ? `, ${covered} already labelled left out` : '';
+    const hint = n ? ' — hover one for its score, click it (or “Accept all”) to label it' : '';
+    say(`${n} grasp${n === 1 ? '' : 's'} in ${ms} ms (${data.model ?? model})${left}${hint}.`, n ? 'ok' : 'info');
   } catch (err) {
     if (token !== page.loadToken) return;
     if (err.status === 503) {
@@ -137,18 +143,23 @@ export async function predict() {
   }
 }
 
-/** Turns proposals into positive labels, each through `canvas.add` like a drawn label (undo, autosave). */
+/**
+ * Turns proposals into positive labels in one `canvas.addAll`: one `object:added`, so one undo step and one
+ * autosave however many there are ("Accept all" is undone by one Ctrl+Z). The last one ends up selected.
+ */
 export function acceptProposals(indices) {
   if (!page.scene) return;
   const picked = indices.map((i) => canvas.proposals[i]).filter(Boolean);
   if (!picked.length) return;
   const rest = canvas.proposals.filter((p) => !picked.includes(p));
   showProposals(rest); // first, so that the new labels are not hidden under their own proposal
-  picked.forEach((g, k) => {
-    // one object:added (→ one undo step) per label; the last one ends up selected
-    canvas.add(new GraspRect({ ...proposalRect(g), kind: 'positive' }), { select: k === picked.length - 1 });
-  });
+  canvas.addAll(picked.map((g) => new GraspRect({ ...proposalRect(g), kind: 'positive' })));
   const n = picked.length;
-  const score = Number.isFinite(picked[0].score) ? ` (score ${picked[0].score.toFixed(2)})` : '';
-  say(n === 1 ? `Accepted a proposal${score} as a positive label.` : `Accepted ${n} proposals as positives.`, 'ok');
+  const score = Number.isFinite(picked[0].score) ? ` (score ${scoreText(picked[0].score)})` : '';
+  say(n === 1 ? `Accepted a proposal${score} as a positive label.` : `Accepted ${n} proposals as positives (one undo step).`, 'ok');
+}
+
+/** The hover text of a proposal: its score, as the live score will read once it is a label. */
+export function proposalTip(p) {
+  return `score ${scoreText(p.score)} — click to accept`;
 }

@@ -1,7 +1,8 @@
 /**
  * The selected scene and the widgets around it: the scene tree, the info panel and the saver; the undo steps;
- * `refresh`, which brings the toolbar, the save state and the title up to date; and loading a scene (labels,
- * images, ground-truth polling).
+ * `refresh`, which brings the toolbar, the save state and the title up to date; loading a scene (labels,
+ * images, ground-truth polling) and moving to the next or previous one; the first edit of an unlabeled scene
+ * marks it "in progress".
  *
  * It imports annotator-proposals.js; that module asks for a refresh through `changed()` in annotator-state.js,
  * where `refresh` is registered below, so the two do not import each other.
@@ -9,6 +10,7 @@
 import { GraspRect } from './editor.js';
 import { api, loadImage } from './annotator-api.js';
 import { $, say } from './annotator-dom.js';
+import { neighbourScene, recolorGraspable, saveErrorText } from './annotator-logic.js';
 import { InfoPanel } from './annotator-panel.js';
 import { effectiveModel, showProposals, syncModels } from './annotator-proposals.js';
 import { Saver } from './annotator-saver.js';
@@ -30,15 +32,17 @@ export const saver = new Saver({
     refreshSceneMeta(saver.sceneId);
   },
   onConflict(version) {
-    $('#conflict-text').textContent = `Another save happened (version ${version ?? '?'}).`;
+    $('#conflict-text').textContent =
+      `Another tab or annotator saved this scene (version ${version ?? '?'}). ` +
+      '“Keep mine” overwrites their labels with yours; “Reload theirs” drops your changes.';
     $('#conflict').hidden = false;
-    say('Not saved: someone else saved this scene meanwhile. Choose “Reload theirs” or “Keep mine”.', 'warn');
+    say('Not saved: someone else saved this scene meanwhile. Choose “Reload theirs” or “Keep mine” (overwrites theirs).', 'warn');
   },
   onError(err) {
     const index = err.problem?.label_index;
     if (err.status === 422 && Number.isInteger(index) && canvas.objects[index]) {
       canvas.setActive(canvas.objects[index]);
-      say(`Not saved: label #${index + 1}: ${err.message}`, 'error');
+      say(saveErrorText(index, err.message), 'error');
     } else {
       say(`Not saved: ${err.message}`, 'error');
     }
@@ -48,11 +52,28 @@ export const saver = new Saver({
 /** A snapshot of the labels for the undo stack. */
 const snapshot = () => canvas.objects.map((o) => o.toJSON());
 
-/** Records the current labels as one undo step and marks them unsaved. */
+/** Records the current labels as one undo step and marks them unsaved; an unlabeled scene is now in progress. */
 export function commit() {
   undoStack.push(snapshot());
   saver.touch();
   info.show();
+  if (page.scene?.status === 'unlabeled') markInProgress(page.scene.id);
+}
+
+/** The first edit of an unlabeled scene marks it "in progress" (once; a failure only costs the mark). */
+async function markInProgress(id) {
+  if (page.statusAsked === id) return;
+  page.statusAsked = id;
+  try {
+    const fresh = await api('PUT', `/api/scenes/${id}/status`, { status: 'in_progress' });
+    tree.update(fresh);
+    if (page.scene?.id === fresh.id) {
+      page.scene = { ...page.scene, status: fresh.status };
+      refresh();
+    }
+  } catch {
+    page.statusAsked = null; // ask again on the next edit
+  }
 }
 
 /** Puts a snapshot back (undo/redo), keeping the selected index where it still exists. */
@@ -87,6 +108,12 @@ export function refresh() {
   button('mark-done').setAttribute('aria-pressed', String(page.scene?.status === 'done'));
   button('mark-in-progress').setAttribute('aria-pressed', String(page.scene?.status === 'in_progress'));
   if (!saver.conflict) $('#conflict').hidden = true;
+  const order = tree.order();
+  const at = page.scene ? order.indexOf(page.scene.id) : -1;
+  button('previous-scene').disabled = at <= 0;
+  button('next-scene').disabled = at < 0 || at >= order.length - 1;
+  button('done-next').disabled = !hasScene;
+  $('#scene-position').textContent = at >= 0 ? `scene ${at + 1} of ${order.length}` : '';
   const mark = saver.dirty || saver.conflict ? '● ' : '';
   document.title = `${mark}${page.scene ? `${page.scene.name} — ` : ''}grasplab annotator`;
 }
@@ -119,7 +146,20 @@ export async function loadTree() {
   }
 }
 
-/** Fits the image into the views (they share one viewport, so the smallest view decides). */
+/**
+ * Opens the scene `step` places after the current one in the tree (-1: before).
+ * @returns {Promise<boolean>} whether another scene was loaded
+ */
+export async function stepScene(step) {
+  const id = neighbourScene(tree.order(), page.scene?.id, step);
+  if (id === null) {
+    say(step > 0 ? 'This is the last scene.' : 'This is the first scene.');
+    return false;
+  }
+  return selectScene(id).catch(() => false);
+}
+
+/** Fits the image and every label into the views (they share one viewport, so the smallest view decides). */
 export function fitViews() {
   const list = Object.values(views);
   const w = Math.min(...list.map((v) => v.width));
@@ -227,10 +267,27 @@ async function loadGroundTruth(meta, token) {
   try {
     // The query string keeps a 404/409 answered while it was pending out of the picture.
     const img = await loadImage(`/api/scenes/${meta.id}/gt.png?t=${Date.now()}`);
-    if (token === page.loadToken) view.setImage(img);
+    if (token === page.loadToken) view.setImage(recolored(img));
   } catch {
     if (token === page.loadToken) view.setImage(null, 'ground truth unavailable');
   }
+}
+
+/** The overlay with its graspable green repainted (annotator-logic.js GT_COLOR), apart from positive labels. */
+function recolored(img) {
+  const c = document.createElement('canvas');
+  c.width = img.naturalWidth;
+  c.height = img.naturalHeight;
+  const ctx = c.getContext('2d');
+  ctx.drawImage(img, 0, 0);
+  try {
+    const data = ctx.getImageData(0, 0, c.width, c.height);
+    recolorGraspable(data.data);
+    ctx.putImageData(data, 0, 0);
+  } catch {
+    return img; // a tainted canvas cannot be read: show the overlay as it is
+  }
+  return c;
 }
 
 async function pollGroundTruth(id, token) {

@@ -1,6 +1,7 @@
 /** The live score: what the model thinks of the selected label's grasp (its centre, its grasp orientation). */
 import { graspAxis } from './editor.js';
 import { ApiError, api } from './annotator-api.js';
+import { scoreText } from './annotator-logic.js';
 
 /** Score the selected label this long after it last changed (a burst of nudges costs one request). */
 const SCORE_DEBOUNCE_MS = 150;
@@ -70,7 +71,7 @@ export class LiveScore {
       if (token !== this.token) return;
       const score = data?.scores?.[0]?.score;
       if (!Number.isFinite(score)) throw new ApiError(200, { detail: 'no score in the answer' });
-      this.#show(`model: ${score.toFixed(2)} (${data.model ?? model})`, 'ok');
+      this.#show(`model: ${scoreText(score)} (${data.model ?? model})`, 'ok');
       const deg = ((pose.theta * 180) / Math.PI).toFixed(1);
       this.el.title = `${data.model ?? model} at x ${pose.x.toFixed(1)}, y ${pose.y.toFixed(1)}, θ ${deg}°`;
     } catch (err) {

@@ -29,6 +29,8 @@ export const page = {
   lastView: null,
   /** True while a multigrasp request is in flight (one at a time). */
   predicting: false,
+  /** The scene whose first edit already asked to mark it "in progress". */
+  statusAsked: null,
 };
 
 /** What runs when the page state changed: `annotator-scene.js` registers its `refresh` here, so that the

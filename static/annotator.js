@@ -18,10 +18,10 @@
  * so whatever happens on one shows on all four as it happens.
  */
 import { toImage } from './editor.js';
-import { onKeyDown, run, toggleHelp } from './annotator-commands.js';
+import { onKeyDown, onKeyUp, run, toggleHelp } from './annotator-commands.js';
 import { $ } from './annotator-dom.js';
 import { setupFilters } from './annotator-filters.js';
-import { acceptProposals, effectiveModel, liveScore, loadModels, pickModel } from './annotator-proposals.js';
+import { acceptProposals, effectiveModel, liveScore, loadModels, pickModel, proposalTip } from './annotator-proposals.js';
 import { commit, fitViews, info, loadTree, refresh, saver, selectScene } from './annotator-scene.js';
 import { VIEWS, canvas, page, views } from './annotator-state.js';
 
@@ -38,7 +38,10 @@ function setupViews() {
       const r = el.getBoundingClientRect();
       const [x, y] = toImage(canvas.viewport, e.clientX - r.left, e.clientY - r.top);
       $('#cursor-pos').textContent = page.scene ? `x ${Math.round(x)}  y ${Math.round(y)}` : '';
+      hoverTip(e.clientX - r.left, e.clientY - r.top, e.clientX, e.clientY);
     });
+    el.addEventListener('pointerleave', () => hoverTip());
+    el.addEventListener('pointerdown', () => hoverTip());
   }
   canvas.on('viewport:changed', ({ viewport }) => {
     $('#zoom').textContent = `${Math.round(viewport.scale * 100)}%`;
@@ -66,6 +69,21 @@ function setupViews() {
   });
 }
 
+/** Shows the score of the proposal under the pointer (screen point `sx, sy` of a view) beside it, or hides it. */
+function hoverTip(sx, sy, clientX, clientY) {
+  const tip = $('#hover-tip');
+  const found = sx === undefined || canvas.drag ? null : canvas.pick(sx, sy);
+  const p = found?.proposal !== undefined ? canvas.proposals[found.proposal] : null;
+  if (!p) {
+    tip.hidden = true;
+    return;
+  }
+  tip.textContent = proposalTip(p);
+  tip.hidden = false;
+  tip.style.left = `${Math.min(clientX + 14, window.innerWidth - tip.offsetWidth - 4)}px`;
+  tip.style.top = `${Math.max(4, clientY - 28)}px`;
+}
+
 function setupPage() {
   document.addEventListener('click', (e) => {
     const el = e.target.closest('[data-action]');
@@ -76,6 +94,8 @@ function setupPage() {
   });
   $('#shortcuts').addEventListener('click', (e) => e.target.id === 'shortcuts' && toggleHelp(false));
   document.addEventListener('keydown', onKeyDown);
+  document.addEventListener('keyup', onKeyUp);
+  window.addEventListener('blur', () => (canvas.spaceHeld = false)); // the key-up may never come
   $('#model').addEventListener('change', (e) => {
     pickModel(e.target.value);
     e.target.blur(); // give the keys back to the editor
@@ -113,6 +133,8 @@ window.grasplab = {
   version: () => saver.version,
   selected: () => canvas.selectedIndex,
   proposals: () => canvas.proposals.map((p) => ({ ...p })),
+  status: () => page.scene?.status ?? null,
+  viewport: () => ({ ...canvas.viewport }),
   model: () => effectiveModel(),
   viewToClient: (view, x, y) => {
     if (!views[view]) throw new Error(`no view "${view}" (ir, depth, rgb, gt)`);
