@@ -23,6 +23,9 @@ export class InfoPanel {
       h: form.elements.namedItem('h'),
       theta: form.elements.namedItem('theta'),
     };
+    /** What `show` last wrote into each field: a field still showing it has not been edited (its rounding is not an
+     * edit, so leaving a field, Enter's blur included, never moves a label by the rounding). */
+    this.shown = {};
     form.addEventListener('submit', (e) => e.preventDefault());
     form.addEventListener('change', (e) => this.apply(e.target));
     form.addEventListener('keydown', (e) => {
@@ -48,12 +51,15 @@ export class InfoPanel {
       return;
     }
     this.fields.kind.value = rect.kind;
-    this.fields.cx.value = fmt(rect.cx);
-    this.fields.cy.value = fmt(rect.cy);
-    this.fields.w.value = fmt(rect.w);
-    this.fields.h.value = fmt(rect.h);
-    // Rounded to 0.1° and kept under 180 (179.96° would round up to 180).
-    this.fields.theta.value = fmt(Math.min(179.9, (graspAxis(rect).theta * 180) / Math.PI));
+    this.shown = {
+      cx: fmt(rect.cx),
+      cy: fmt(rect.cy),
+      w: fmt(rect.w),
+      h: fmt(rect.h),
+      // Rounded to 0.1° and kept under 180 (179.96° would round up to 180).
+      theta: fmt(Math.min(179.9, (graspAxis(rect).theta * 180) / Math.PI)),
+    };
+    for (const [key, text] of Object.entries(this.shown)) this.fields[key].value = text;
   }
 
   /** Applies one field; an unreadable number puts the current value back. The label stays inside the image. */
@@ -65,6 +71,7 @@ export class InfoPanel {
       this.canvas.modify(rect, { kind: input.value }, 'info');
       return;
     }
+    if (input.value === this.shown[key]) return;
     const value = Number.parseFloat(input.value);
     if (!Number.isFinite(value)) {
       this.show();

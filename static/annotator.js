@@ -135,6 +135,11 @@ window.grasplab = {
   proposals: () => canvas.proposals.map((p) => ({ ...p })),
   status: () => page.scene?.status ?? null,
   viewport: () => ({ ...canvas.viewport }),
+  /** Sets the zoom (screen px per image px) with image point (x, y) in the middle of the views. */
+  zoomTo: (scale, x, y) => {
+    const v = views.ir;
+    canvas.setViewport({ scale, tx: v.width / 2 - x * scale, ty: v.height / 2 - y * scale });
+  },
   model: () => effectiveModel(),
   viewToClient: (view, x, y) => {
     if (!views[view]) throw new Error(`no view "${view}" (ir, depth, rgb, gt)`);

@@ -3,7 +3,7 @@
 //!
 //! `#[ignore]`d in plain `cargo test` (they need `chromium` and `chromium-driver`); `.ci/run`
 //! installs both and runs them with `-- --include-ignored`. Screenshots (1280×800) go to
-//! `target/screenshots/`.
+//! `$TMPDIR/shots/` (`/tmp/shots/` on Linux).
 
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
@@ -28,34 +28,43 @@ fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
 }
 
-/// A running server on a loopback port with one stored scene; returns `(base url, scene id)`.
-async fn start_server(dir: &std::path::Path) -> (String, i64, AppState) {
+/// A bin-like scene: floor at 700 mm, two 8 px ridges at 670 mm, IR and RGB.
+fn ridge_scene(name: &str, folder: &str, w: u32, h: u32) -> grasplab::ingest::SceneInput {
+    let mut units = vec![700u16; (w * h) as usize];
+    for y in h / 6..h * 5 / 6 {
+        for x in (w * 5 / 16..w * 5 / 16 + 8).chain(w * 5 / 8..w * 5 / 8 + 8) {
+            units[(y * w + x) as usize] = 670;
+        }
+    }
+    let depth = grasplab::imaging::DepthImage::new(w, h, units, 0.001);
+    let ir = image::GrayImage::from_fn(w, h, |x, y| image::Luma([(60 + (x + y) % 120) as u8]));
+    let rgb = image::RgbImage::from_fn(w, h, |x, _| image::Rgb([200, 70 + (x % 50) as u8, 40]));
+    grasplab::ingest::SceneInput {
+        name: Some(name.into()),
+        folder: Some(folder.into()),
+        depth: depth.to_png16().unwrap(),
+        ir: Some(grasplab::imaging::png_gray8(w, h, ir.into_raw()).unwrap()),
+        rgb: Some(grasplab::imaging::png_rgb8(rgb).unwrap()),
+        ..Default::default()
+    }
+}
+
+/// A running server on a loopback port with the scenes `(name, folder, width, height)`, ground
+/// truth computed; returns `(base url, scene ids, state)`.
+async fn start_server_with(dir: &std::path::Path, scenes: &[(&str, &str, u32, u32)]) -> (String, Vec<i64>, AppState) {
     let state = AppState::open(Config { data: dir.to_path_buf(), ..Config::default() }).unwrap();
     let store = state.store().clone();
-    let id = tokio::task::spawn_blocking(move || {
-        // A bin-like scene: floor at 700 mm, two 8 px ridges at 670 mm, IR and RGB.
-        let (w, h) = (320u32, 240u32);
-        let mut units = vec![700u16; (w * h) as usize];
-        for y in 40..200 {
-            for x in (100..108).chain(200..208) {
-                units[(y * w + x) as usize] = 670;
-            }
+    let scenes: Vec<(String, String, u32, u32)> =
+        scenes.iter().map(|&(n, f, w, h)| (n.to_string(), f.to_string(), w, h)).collect();
+    let ids = tokio::task::spawn_blocking(move || {
+        let mut ids = vec![];
+        for (name, folder, w, h) in &scenes {
+            let new = grasplab::ingest::prepare(ridge_scene(name, folder, *w, *h), Default::default()).unwrap();
+            let id = store.insert_scene(&new).unwrap().id;
+            grasplab::ingest::run_ground_truth(&store, id).unwrap();
+            ids.push(id);
         }
-        let depth = grasplab::imaging::DepthImage::new(w, h, units, 0.001);
-        let ir = image::GrayImage::from_fn(w, h, |x, y| image::Luma([(60 + (x + y) % 120) as u8]));
-        let rgb = image::RgbImage::from_fn(w, h, |x, _| image::Rgb([200, 70 + (x % 50) as u8, 40]));
-        let input = grasplab::ingest::SceneInput {
-            name: Some("two ridges".into()),
-            folder: Some("browser".into()),
-            depth: depth.to_png16().unwrap(),
-            ir: Some(grasplab::imaging::png_gray8(w, h, ir.into_raw()).unwrap()),
-            rgb: Some(grasplab::imaging::png_rgb8(rgb).unwrap()),
-            ..Default::default()
-        };
-        let new = grasplab::ingest::prepare(input, Default::default()).unwrap();
-        let id = store.insert_scene(&new).unwrap().id;
-        grasplab::ingest::run_ground_truth(&store, id).unwrap();
-        id
+        ids
     })
     .await
     .unwrap();
@@ -63,7 +72,13 @@ async fn start_server(dir: &std::path::Path) -> (String, i64, AppState) {
     let base = format!("http://{}", listener.local_addr().unwrap());
     let serving = state.clone();
     tokio::spawn(async move { web::serve(listener, serving, std::future::pending()).await });
-    (base, id, state)
+    (base, ids, state)
+}
+
+/// A running server on a loopback port with one stored 320×240 scene; returns `(base url, scene id)`.
+async fn start_server(dir: &std::path::Path) -> (String, i64, AppState) {
+    let (base, ids, state) = start_server_with(dir, &[("two ridges", "browser", 320, 240)]).await;
+    (base, ids[0], state)
 }
 
 async fn start_browser(profile: &std::path::Path) -> (Driver, Client) {
@@ -188,11 +203,79 @@ async fn press(c: &Client, keys: &[char]) {
     c.perform_actions(seq).await.unwrap();
 }
 
+/// Types `text` key by key (each key down, then up), as a person would.
+async fn type_text(c: &Client, text: &str) {
+    let mut seq = KeyActions::new("keys".into());
+    for k in text.chars() {
+        seq = seq.then(KeyAction::Down { value: k }).then(KeyAction::Up { value: k });
+    }
+    c.perform_actions(seq).await.unwrap();
+}
+
+/// Moves the real pointer to client point `at` (a hover), in a few steps from `from`.
+async fn hover(c: &Client, from: (f64, f64), at: (f64, f64)) {
+    let mut mouse = MouseActions::new("mouse".into());
+    for k in 0..=4 {
+        let t = k as f64 / 4.0;
+        let (x, y) = (from.0 + (at.0 - from.0) * t, from.1 + (at.1 - from.1) * t);
+        mouse =
+            mouse.then(PointerAction::MoveTo { duration: Some(Duration::from_millis(20)), x: x.round(), y: y.round() });
+    }
+    c.perform_actions(mouse).await.unwrap();
+}
+
+/// The page's text of an element.
+async fn text_of(c: &Client, css: &str) -> String {
+    c.find(Locator::Css(css)).await.unwrap().text().await.unwrap()
+}
+
+fn num(v: &Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+
+/// A label's long and short sides and grasp θ (perpendicular to the longest edge, SPEC §4), in
+/// [0, π), from its API shape.
+fn grasp_of(label: &Value) -> (f64, f64, f64) {
+    let p = |k: usize, d: usize| num(&label["points"][k][d]);
+    let e0 = (p(1, 0) - p(0, 0), p(1, 1) - p(0, 1));
+    let e1 = (p(2, 0) - p(1, 0), p(2, 1) - p(1, 1));
+    let (l0, l1) = (e0.0.hypot(e0.1), e1.0.hypot(e1.1));
+    let long = if l0 >= l1 { e0 } else { e1 };
+    let theta = grasplab::geometry::normalize_angle(long.1.atan2(long.0) + std::f64::consts::FRAC_PI_2);
+    (l0.max(l1), l0.min(l1), theta)
+}
+
+/// Stores a label on scene `id` through the store, as another client would have saved it.
+fn store_label(state: &AppState, id: i64, class: grasplab::labels::LabelClass, points: [[f64; 2]; 4]) {
+    let scene = state.store().scene(id).unwrap();
+    let label = grasplab::labels::validate(class, points, scene.width, scene.height).unwrap();
+    let (v, mut old) = state.store().labels(id).unwrap();
+    let mut all: Vec<grasplab::labels::Label> = old.drain(..).map(|(_, l)| l).collect();
+    all.push(label);
+    state.store().replace_labels(id, v, &all).unwrap();
+}
+
+/// Waits until the page shows scene `id`, loaded.
+async fn wait_scene(c: &Client, id: i64) {
+    wait_for(
+        c,
+        &format!(
+            "return window.grasplab.scene() !== null && window.grasplab.scene().id === {id}
+                && document.getElementById('status-text').textContent.startsWith('Loaded')"
+        ),
+    )
+    .await;
+}
+
 async fn screenshot(c: &Client, name: &str) {
-    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("../screenshots");
+    let dir = std::env::temp_dir().join("shots");
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::write(dir.join(name), c.screenshot().await.unwrap()).unwrap();
 }
+
+/// The IR view's box on the page, `[left, top, width, height]`.
+const VIEW_BOX: &str = "const r = document.querySelector('canvas[data-view=\"ir\"]').getBoundingClientRect();
+    return [r.left, r.top, r.width, r.height];";
 
 fn close(a: f64, b: f64, tol: f64) -> bool {
     (a - b).abs() <= tol
@@ -340,6 +423,7 @@ async fn annotate_save_reload_and_survive_a_conflict() {
     }
 
     // A second client saves in between: the page's next save gets 409 and keeps its work.
+    let views_before = js(&c, VIEW_BOX).await;
     let v = state.store().labels(id).unwrap().0;
     state.store().replace_labels(id, v, &[]).unwrap();
     c.find(Locator::Css("[data-action=\"add-negative\"]")).await.unwrap().click().await.unwrap();
@@ -348,6 +432,10 @@ async fn annotate_save_reload_and_survive_a_conflict() {
     assert_eq!(labels(&c).await.len(), 3, "the page keeps its own labels");
     let banner = c.find(Locator::Id("conflict")).await.unwrap();
     assert!(banner.is_displayed().await.unwrap());
+    // The banner floats over the views: they keep their size and place.
+    assert_eq!(js(&c, VIEW_BOX).await, views_before);
+    let keep = text_of(&c, "[data-action=\"conflict-keep\"]").await;
+    assert!(keep.contains("overwrite"), "“Keep mine” must say it overwrites theirs: {keep:?}");
     screenshot(&c, "annotator-conflict.png").await;
     assert!(state.store().labels(id).unwrap().1.is_empty(), "no silent overwrite of the other save");
     c.find(Locator::Css("[data-action=\"conflict-keep\"]")).await.unwrap().click().await.unwrap();
@@ -413,12 +501,18 @@ async fn predict_then_accept_a_proposal_and_show_its_live_score() {
     let prefix = format!("{} grasp{} in ", proposals.len(), if proposals.len() == 1 { "" } else { "s" });
     assert!(status.starts_with(&prefix) && status.contains(" ms (grasp-ir-depth)"), "{status}");
 
-    // Click the best proposal's line, a little off its centre (on the way to a plate): it becomes a label.
+    // Hover the best proposal's line, a little off its centre (on the way to a plate): the tip shows
+    // its score. Then click it there: it becomes a label.
     let g = &proposals[0];
     let f = |v: &Value, k: &str| v[k].as_f64().unwrap();
     let (theta, width_px) = (f(g, "theta"), f(g, "width_px"));
     let at = (f(g, "x") + 0.6 * width_px * theta.cos(), f(g, "y") + 0.6 * width_px * theta.sin());
     let p = client_xy(&c, "depth", at.0, at.1).await;
+    hover(&c, (p.0 - 40.0, p.1 - 30.0), p).await;
+    let tip = text_of(&c, "#hover-tip").await;
+    let shown_score = tip.strip_prefix("score ").and_then(|t| t.split(' ').next()).unwrap_or_default().to_string();
+    assert!(shown_score.len() == 4 && shown_score.parse::<f64>().is_ok(), "hover tip: {tip:?}");
+    screenshot(&c, "predict-hover.png").await;
     drag(&c, p, p, false).await;
     let after = js(&c, "return window.grasplab.proposals()").await.as_array().unwrap().clone();
     let taken: Vec<&Value> = proposals.iter().filter(|q| !after.contains(q)).collect();
@@ -432,13 +526,21 @@ async fn predict_then_accept_a_proposal_and_show_its_live_score() {
     assert!(close(label["center"][1].as_f64().unwrap(), f(&taken, "y"), 1e-6), "{label} vs {taken}");
     assert_eq!(js(&c, "return window.grasplab.selected()").await, json!(n0));
 
-    // The live score of the selected (new) label appears in the info panel.
+    // The live score of the selected (new) label appears in the info panel, and it is the score the
+    // hover showed for the proposal: one number for one pose.
     wait_secs(
         &c,
         "return /^model: [01]\\.\\d\\d \\(grasp-ir-depth\\)$/.test(document.getElementById('info-score').textContent)",
         60,
     )
     .await;
+    let live = text_of(&c, "#info-score").await;
+    assert!(
+        (f(&taken, "score") * 100.0).round() / 100.0 == shown_score.parse::<f64>().unwrap(),
+        "the tip shows {shown_score}, the proposal says {}",
+        f(&taken, "score")
+    );
+    assert_eq!(live, format!("model: {shown_score} (grasp-ir-depth)"), "hover said {shown_score}");
     screenshot(&c, "predict.png").await;
 
     // It autosaves like a drawn label, and the server reads the proposal's orientation back from the corners.
@@ -461,5 +563,205 @@ async fn predict_then_accept_a_proposal_and_show_its_live_score() {
     c.find(Locator::Css("[data-action=\"clear-proposals\"]")).await.unwrap().click().await.unwrap();
     assert_eq!(js(&c, "return document.getElementById('views').dataset.proposals").await, json!("0"));
     assert!(js(&c, "return window.grasplab.proposals()").await.as_array().unwrap().is_empty());
+
+    // Predict again: the grasp just labelled is not proposed again.
+    press(&c, &['p']).await;
+    wait_secs(&c, "return document.getElementById('views').dataset.proposals !== '0' || /^0 grasps/.test(document.getElementById('status-text').textContent)", 60).await;
+    wait_secs(&c, "return !document.querySelector('[data-action=\"predict\"]').disabled", 60).await;
+    let again = js(&c, "return window.grasplab.proposals()").await.as_array().unwrap().clone();
+    let same = |q: &Value| close(f(q, "x"), f(&taken, "x"), 1e-9) && close(f(q, "y"), f(&taken, "y"), 1e-9);
+    assert!(!again.iter().any(same), "the labelled proposal came back: {taken}");
+    let status = text_of(&c, "#status-text").await;
+    assert!(status.contains("already labelled left out"), "{status}");
+
+    // Accept all is one step: one Ctrl+Z takes every accepted label back.
+    if !again.is_empty() {
+        let n1 = labels(&c).await.len();
+        c.find(Locator::Css("[data-action=\"accept-proposals\"]")).await.unwrap().click().await.unwrap();
+        assert_eq!(labels(&c).await.len(), n1 + again.len());
+        press(&c, &[Key::Control.into(), 'z']).await;
+        assert_eq!(labels(&c).await.len(), n1, "one Ctrl+Z undoes Accept all");
+        press(&c, &[Key::Control.into(), Key::Shift.into(), 'z']).await;
+        assert_eq!(labels(&c).await.len(), n1 + again.len());
+    }
+    c.close().await.unwrap();
+}
+
+/// Issue #15 on 640×480 scenes at 1280×800: a centre drag moves a 16×4 label at the fit zoom and
+/// at 190 %; a drag on empty image draws a grasp along the dragged axis with the default plate
+/// width; a drag off the image leaves the label inside and the next save succeeds; Enter in the
+/// info panel hands the keys back (Ctrl+Z undoes the label edit); Tab cycles labels; the zoom
+/// keys; editing marks the scene in progress; next/previous scene, Done & next and the tree's
+/// arrows by key; the folder's "n/m done"; the amber ground truth and the favicon.
+#[tokio::test]
+#[ignore = "needs chromium and chromium-driver (run by .ci/run)"]
+async fn grab_draw_clamp_and_walk_scenes_by_key() {
+    use grasplab::labels::LabelClass;
+    let data = tempfile::tempdir().unwrap();
+    let profile = tempfile::tempdir().unwrap();
+    let scenes = [("bin-a", "bin", 640, 480), ("bin-b", "bin", 640, 480), ("bin-c", "bin", 640, 480)];
+    let (base, ids, state) = start_server_with(data.path(), &scenes).await;
+    let (a, b, c3) = (ids[0], ids[1], ids[2]);
+    // The demo's positives are 16×4: one of those, axis-aligned, in the middle.
+    store_label(&state, a, LabelClass::Positive, [[312.0, 238.0], [328.0, 238.0], [328.0, 242.0], [312.0, 242.0]]);
+    let (_driver, c) = start_browser(profile.path()).await;
+    c.goto(&format!("{base}/#scene={a}")).await.unwrap();
+    wait_scene(&c, a).await;
+    assert_eq!(labels(&c).await.len(), 1);
+    let fit = num(&js(&c, "return window.grasplab.viewport().scale").await);
+    assert!(fit > 0.4 && fit < 1.0, "the fit zoom of a 640×480 scene at 1280×800: {fit}");
+    assert_eq!(text_of(&c, "#zoom").await, format!("{}%", (fit * 100.0).round()));
+
+    // 1. A centre drag at the fit zoom moves the 16×4 label (and selects it); its size stays.
+    let centre = |l: &Value| (num(&l["center"][0]), num(&l["center"][1]));
+    let (x0, y0) = centre(&labels(&c).await[0]);
+    let from = client_xy(&c, "ir", x0, y0).await;
+    let to = client_xy(&c, "ir", x0 + 30.0, y0 + 20.0).await;
+    drag(&c, from, to, false).await;
+    let l = labels(&c).await[0].clone();
+    let tol = 1.0 / fit + 0.1; // both ends land on whole client pixels
+    assert!(close(centre(&l).0, x0 + 30.0, tol) && close(centre(&l).1, y0 + 20.0, tol), "{l}");
+    assert!(close(num(&l["width"]), 16.0, 1e-6) && close(num(&l["height"]), 4.0, 1e-6), "resized: {l}");
+    assert_eq!(js(&c, "return window.grasplab.selected()").await, json!(0));
+    // Editing an unlabeled scene marks it in progress.
+    wait_for(&c, "return window.grasplab.status() === 'in_progress'").await;
+
+    // …and at 190 %, where the issue found 37 of 385 grab points moving.
+    let (x1, y1) = centre(&l);
+    js(&c, &format!("return window.grasplab.zoomTo(1.9, {x1}, {y1})")).await;
+    assert_eq!(text_of(&c, "#zoom").await, "190%");
+    let from = client_xy(&c, "depth", x1, y1).await;
+    let to = client_xy(&c, "depth", x1 - 10.0, y1 + 5.0).await;
+    drag(&c, from, to, false).await;
+    let l = labels(&c).await[0].clone();
+    assert!(close(centre(&l).0, x1 - 10.0, 0.6) && close(centre(&l).1, y1 + 5.0, 0.6), "{l}");
+    assert!(close(num(&l["width"]), 16.0, 1e-6) && close(num(&l["height"]), 4.0, 1e-6), "resized: {l}");
+    screenshot(&c, "small-label-190.png").await;
+
+    // Zoom keys: 0 fits, + and − step by 1.25 about the view's middle.
+    press(&c, &['0']).await;
+    assert!(close(num(&js(&c, "return window.grasplab.viewport().scale").await), fit, 1e-9));
+    press(&c, &['+']).await;
+    assert!(close(num(&js(&c, "return window.grasplab.viewport().scale").await), fit * 1.25, 1e-9));
+    press(&c, &['-']).await;
+    assert!(close(num(&js(&c, "return window.grasplab.viewport().scale").await), fit, 1e-9));
+
+    // 2. A drag on empty image draws a positive along the dragged closing axis, default plates.
+    let (gx, gy, len, dir) = (150.0, 350.0, 20.0f64, 30f64.to_radians());
+    let from = client_xy(&c, "ir", gx, gy).await;
+    let to = client_xy(&c, "ir", gx + len * dir.cos(), gy + len * dir.sin()).await;
+    drag(&c, from, to, false).await;
+    let ls = labels(&c).await;
+    assert_eq!(ls.len(), 2, "{ls:?}");
+    let drawn = &ls[1];
+    assert_eq!(drawn["class"], "positive");
+    let (long, short, theta) = grasp_of(drawn);
+    // The client rounds both ends to whole pixels: ±1/fit px in length, a few degrees in angle.
+    assert!(close(short, len, 2.0 / fit), "opening {short}");
+    assert!(close(long, 24.0, 1e-6), "plates {long} (the default 24 px)");
+    assert!(grasplab::geometry::angle_diff(theta, dir) < 4f64.to_radians(), "θ {} vs 30°", theta.to_degrees());
+    assert_eq!(js(&c, "return window.grasplab.selected()").await, json!(1));
+
+    // 3. A drag far off the image: the label stops at the border, and the next save succeeds.
+    let (dx, dy) = centre(drawn);
+    let from = client_xy(&c, "ir", dx, dy).await;
+    let off = client_xy(&c, "ir", -400.0, 900.0).await;
+    drag(&c, from, (off.0.max(2.0), off.1.min(795.0)), false).await;
+    let moved = labels(&c).await[1].clone();
+    let pts: Vec<(f64, f64)> = (0..4).map(|k| (num(&moved["points"][k][0]), num(&moved["points"][k][1]))).collect();
+    for &(x, y) in &pts {
+        assert!((-0.5 - 1e-9..=639.5 + 1e-9).contains(&x) && (-0.5 - 1e-9..=479.5 + 1e-9).contains(&y), "{moved}");
+    }
+    assert!(close(pts.iter().map(|p| p.0).fold(f64::MAX, f64::min), -0.5, 1e-6), "at the left border: {moved}");
+    assert!(close(pts.iter().map(|p| p.1).fold(f64::MIN, f64::max), 479.5, 1e-6), "at the bottom: {moved}");
+    wait_secs(&c, "return document.getElementById('save-state').textContent.trim() === 'saved'", 10).await;
+    let status = text_of(&c, "#status-text").await;
+    assert!(status.starts_with("Saved"), "{status}");
+    let (_, stored) = state.store().labels(a).unwrap();
+    assert_eq!(stored.len(), 2);
+    screenshot(&c, "clamped-and-drawn.png").await;
+
+    // 5. Enter in the panel applies the field and gives the keys back: Ctrl+Z undoes the edit.
+    let before = labels(&c).await[1].clone();
+    c.find(Locator::Css("#info input[name=\"w\"]")).await.unwrap().click().await.unwrap();
+    press(&c, &[Key::Control.into(), 'a']).await;
+    type_text(&c, "30").await;
+    press(&c, &[Key::Enter.into()]).await;
+    assert!(close(num(&labels(&c).await[1]["width"]), 30.0, 1e-6));
+    assert_eq!(js(&c, "return document.activeElement === document.body").await, json!(true));
+    press(&c, &[Key::Control.into(), 'z']).await;
+    let undone = labels(&c).await[1].clone();
+    assert!(close(num(&undone["width"]), num(&before["width"]), 1e-9), "{undone} vs {before}");
+    let field = js(&c, "return document.querySelector('#info input[name=\"w\"]').value").await;
+    assert_eq!(field, json!(format!("{}", (num(&before["width"]) * 10.0).round() / 10.0)));
+    // 7. The θ field is the grasp θ in [0°, 180°): 200 means 20.
+    c.find(Locator::Css("#info input[name=\"theta\"]")).await.unwrap().click().await.unwrap();
+    press(&c, &[Key::Control.into(), 'a']).await;
+    type_text(&c, "200").await;
+    press(&c, &[Key::Enter.into()]).await;
+    let turned = labels(&c).await[1].clone();
+    assert!(close(grasp_of(&turned).2.to_degrees(), 20.0, 1e-6), "{turned}");
+    assert_eq!(js(&c, "return document.querySelector('#info input[name=\"theta\"]').value").await, json!("20"));
+    let api_angle = num(&turned["angle"]);
+    assert!((0.0..std::f64::consts::PI).contains(&api_angle), "{turned}");
+
+    // 6. Tab walks the labels (wrapping), Shift+Tab back.
+    press(&c, &['\u{E004}']).await;
+    assert_eq!(js(&c, "return window.grasplab.selected()").await, json!(0));
+    press(&c, &[Key::Shift.into(), '\u{E004}']).await;
+    assert_eq!(js(&c, "return window.grasplab.selected()").await, json!(1));
+
+    // 8. The ground truth is amber, not the positives' green; the favicon is served.
+    let colours = js(
+        &c,
+        "const cv = document.querySelector('canvas[data-view=\"gt\"]');
+         const d = cv.getContext('2d').getImageData(0, 0, cv.width, cv.height).data;
+         let amber = 0, green = 0;
+         for (let i = 0; i < d.length; i += 4) {
+           if (d[i] > 230 && d[i + 1] > 150 && d[i + 1] < 200 && d[i + 2] < 40) amber++;
+           if (d[i] < 30 && d[i + 1] > 225 && d[i + 2] < 30) green++;
+         }
+         return [amber, green];",
+    )
+    .await;
+    let graspable = state.store().scene(a).unwrap().graspable_pixels.unwrap_or(0);
+    if graspable > 0 {
+        assert!(colours[0].as_u64().unwrap() > 0, "no amber ground truth: {colours}");
+    }
+    assert_eq!(colours[1], json!(0), "pure green left in the ground-truth view: {colours}");
+    let icon = js(
+        &c,
+        "return fetch(document.querySelector('link[rel=icon]').href)
+            .then((r) => [r.status, r.headers.get('content-type')])",
+    )
+    .await;
+    assert_eq!(icon, json!([200, "image/svg+xml"]));
+
+    // 6. Scenes by key: D and Page Down go on, A and Page Up back; Ctrl+Enter marks done and goes
+    //    to the next scene not done; the folder header counts done scenes.
+    press(&c, &['d']).await;
+    wait_scene(&c, b).await;
+    press(&c, &['\u{E00E}']).await; // Page Up
+    wait_scene(&c, a).await;
+    assert_eq!(labels(&c).await.len(), 2, "the clamped label came back from the server");
+    press(&c, &[Key::Control.into(), Key::Enter.into()]).await;
+    wait_scene(&c, b).await;
+    assert_eq!(state.store().scene(a).unwrap().status, grasplab::store::SceneStatus::Done);
+    assert_eq!(text_of(&c, ".folder .folder-count").await, "1/3 done");
+    press(&c, &['\u{E00F}']).await; // Page Down
+    wait_scene(&c, c3).await;
+    press(&c, &['a']).await;
+    wait_scene(&c, b).await;
+    // The tree: one Tab stop (the open scene); ↓ moves to the next item, Enter opens it.
+    let stops = js(&c, "return [...document.querySelectorAll('#tree [tabindex=\"0\"]')].map((e) => e.dataset.sceneId)").await;
+    assert_eq!(stops, json!([b.to_string()]));
+    c.find(Locator::Css(&format!("[data-scene-id=\"{b}\"]"))).await.unwrap().click().await.unwrap();
+    press(&c, &['\u{E015}']).await; // Arrow Down
+    let focused = js(&c, "return document.activeElement.dataset.sceneId").await;
+    assert_eq!(focused, json!(c3.to_string()));
+    assert_eq!(labels(&c).await.len(), 0, "an arrow in the tree nudges nothing and opens nothing yet");
+    press(&c, &[Key::Enter.into()]).await;
+    wait_scene(&c, c3).await;
+    screenshot(&c, "scene-keys.png").await;
     c.close().await.unwrap();
 }
