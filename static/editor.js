@@ -911,13 +911,14 @@ export class GraspCanvas extends Emitter {
   }
 
   /**
-   * The rectangle whose body is under a screen point, ignoring handles (Alt+press): the selection first, then
-   * the topmost.
+   * What an Alt+press moves: the selection when the press is on it or on one of its handles, else the topmost
+   * rectangle under the point.
    * @returns {{target: GraspRect, hit: {type:'move'}} | null}
    */
   bodyAt(sx, sy) {
-    const order = this.selected ? [this.selected, ...[...this.objects].reverse()] : [...this.objects].reverse();
-    const target = order.find((r) => hitTest(r, this.viewport, sx, sy, false));
+    const vp = this.viewport;
+    if (this.selected && hitTest(this.selected, vp, sx, sy, true)) return { target: this.selected, hit: { type: 'move' } };
+    const target = [...this.objects].reverse().find((r) => hitTest(r, vp, sx, sy, false));
     return target ? { target, hit: { type: 'move' } } : null;
   }
 

@@ -112,6 +112,13 @@ test('Alt+press on a handle moves the label instead of resizing it', () => {
   c.pointerUp();
   near(r.w, 60);
   near(r.cx, 110);
+  // A small label's handles lie outside it; Alt+press there moves the label too.
+  const small = c.add(new GraspRect({ cx: 300, cy: 300, w: 16, h: 4 }));
+  const br = handlePositions(small, c.viewport).handles.find((h) => h.name === 'br');
+  c.pointerDown(br.x, br.y, { alt: true });
+  c.pointerMove(br.x + 10, br.y);
+  c.pointerUp();
+  assert.deepEqual([small.cx, small.w, small.h], [305, 16, 4]);
 });
 
 test('drawnGrasp: the drag is the closing axis, the plates take the default width', () => {

@@ -165,8 +165,13 @@ async fn client_xy(c: &Client, view: &str, x: f64, y: f64) -> (f64, f64) {
     (p["clientX"].as_f64().unwrap(), p["clientY"].as_f64().unwrap())
 }
 
-/// A real drag with the left button, in small steps.
+/// A real drag with the left button, in small steps, Shift held if `shift`.
 async fn drag(c: &Client, from: (f64, f64), to: (f64, f64), shift: bool) {
+    drag_holding(c, from, to, if shift { Some(Key::Shift.into()) } else { None }).await;
+}
+
+/// A real drag with the left button, in small steps, `key` held throughout if given.
+async fn drag_holding(c: &Client, from: (f64, f64), to: (f64, f64), key: Option<char>) {
     let mut mouse = MouseActions::new("mouse".into())
         .then(PointerAction::MoveTo { duration: None, x: from.0.round(), y: from.1.round() })
         .then(PointerAction::Down { button: MOUSE_BUTTON_LEFT });
@@ -177,8 +182,7 @@ async fn drag(c: &Client, from: (f64, f64), to: (f64, f64), shift: bool) {
             mouse.then(PointerAction::MoveTo { duration: Some(Duration::from_millis(20)), x: x.round(), y: y.round() });
     }
     mouse = mouse.then(PointerAction::Up { button: MOUSE_BUTTON_LEFT });
-    if shift {
-        let shift_key: char = Key::Shift.into();
+    if let Some(shift_key) = key {
         let keys = KeyActions::new("keys".into()).then(KeyAction::Down { value: shift_key });
         let mut keys = keys;
         for _ in 0..10 {
@@ -637,6 +641,16 @@ async fn grab_draw_clamp_and_walk_scenes_by_key() {
     assert!(close(centre(&l).0, x1 - 10.0, 0.6) && close(centre(&l).1, y1 + 5.0, 0.6), "{l}");
     assert!(close(num(&l["width"]), 16.0, 1e-6) && close(num(&l["height"]), 4.0, 1e-6), "resized: {l}");
     screenshot(&c, "small-label-190.png").await;
+    // Alt+drag from its corner handle (just outside the corner) moves it rather than resizing it.
+    let (x2, y2) = centre(&l);
+    let p2 = (num(&l["points"][2][0]), num(&l["points"][2][1]));
+    let on = client_xy(&c, "depth", p2.0, p2.1).await;
+    let handle = (on.0 + 3.0, on.1 + 3.0);
+    let to = (handle.0 + 19.0, handle.1);
+    drag_holding(&c, handle, to, Some(Key::Alt.into())).await;
+    let l = labels(&c).await[0].clone();
+    assert!(close(num(&l["width"]), 16.0, 1e-6) && close(num(&l["height"]), 4.0, 1e-6), "Alt resized: {l}");
+    assert!(close(centre(&l).0, x2 + 10.0, 0.6) && close(centre(&l).1, y2, 0.6), "{l}");
 
     // Zoom keys: 0 fits, + and − step by 1.25 about the view's middle.
     press(&c, &['0']).await;
