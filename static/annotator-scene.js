@@ -110,8 +110,8 @@ export function refresh() {
   if (!saver.conflict) $('#conflict').hidden = true;
   const order = tree.order();
   const at = page.scene ? order.indexOf(page.scene.id) : -1;
-  button('previous-scene').disabled = at <= 0;
-  button('next-scene').disabled = at < 0 || at >= order.length - 1;
+  $('#scene-nav [data-action="previous-scene"]').disabled = at <= 0;
+  $('#scene-nav [data-action="next-scene"]').disabled = at < 0 || at >= order.length - 1;
   button('done-next').disabled = !hasScene;
   $('#scene-position').textContent = at >= 0 ? `scene ${at + 1} of ${order.length}` : '';
   const mark = saver.dirty || saver.conflict ? '● ' : '';
