@@ -254,6 +254,10 @@ function imageBox(width, height) {
   return { x0: -0.5, y0: -0.5, x1: width - 0.5, y1: height - 0.5 };
 }
 
+/** Labels kept inside the image stop this far (image px) inside its border, so that the rounding of the corners'
+ * cos/sin never puts one a hair outside (479.50000000000006 would be refused). */
+export const EDGE_MARGIN = 1e-6;
+
 /** Axis-aligned bounds of a rectangle's corners. */
 export function rectBounds(rect) {
   const pts = corners(rect);
@@ -280,6 +284,10 @@ export function insideImage(rect, width, height, eps = 1e-9) {
 export function clampCenter(rect, width, height) {
   const b = rectBounds(rect);
   const img = imageBox(width, height);
+  img.x0 += EDGE_MARGIN;
+  img.y0 += EDGE_MARGIN;
+  img.x1 -= EDGE_MARGIN;
+  img.y1 -= EDGE_MARGIN;
   const shift = (lo, hi, min, max) => {
     if (hi - lo > max - min) return (min + max) / 2 - (lo + hi) / 2;
     if (lo < min) return min - lo;
@@ -297,12 +305,12 @@ export function clampCenter(rect, width, height) {
  * @returns {number}
  */
 export function furthestInside(make, width, height, steps = 24) {
-  if (insideImage(make(1), width, height)) return 1;
+  if (insideImage(make(1), width, height, -EDGE_MARGIN)) return 1;
   let lo = 0;
   let hi = 1;
   for (let i = 0; i < steps; i++) {
     const mid = (lo + hi) / 2;
-    if (insideImage(make(mid), width, height)) lo = mid;
+    if (insideImage(make(mid), width, height, -EDGE_MARGIN)) lo = mid;
     else hi = mid;
   }
   return lo;
@@ -633,7 +641,10 @@ export class GraspRect {
     return { cx, cy, w, h, angle, winding, kind };
   }
 
-  /** The API's label shape: class, corners, centre, width = |v0v1|, height = |v1v2|, angle of v0→v1. */
+  /**
+   * The API's label shape: class, corners, centre, width = |v0v1|, height = |v1v2|, and `angle`, the direction of
+   * v0→v1 as a line in [0, π) as the API reports it (README; the corners keep the edge's sense).
+   */
   toLabel() {
     return {
       class: this.kind,
@@ -641,7 +652,7 @@ export class GraspRect {
       center: [this.cx, this.cy],
       width: this.w,
       height: this.h,
-      angle: this.angle,
+      angle: ((this.angle % Math.PI) + Math.PI) % Math.PI,
     };
   }
 }

@@ -100,14 +100,16 @@ test('a counter-clockwise label round-trips without reordering or mirroring its 
   label.points.forEach((p, i) => nearPoint(p, ccw[i]));
 });
 
-test('toLabel gives the API shape: width |v0v1|, height |v1v2|, angle of v0→v1', () => {
+test('toLabel gives the API shape: width |v0v1|, height |v1v2|, angle of v0→v1 as a line in [0, π)', () => {
   const r = new GraspRect({ cx: 50, cy: 60, w: 60, h: 30, angle: deg(200), kind: 'positive' });
   const l = r.toLabel();
   assert.deepEqual(Object.keys(l).sort(), ['angle', 'center', 'class', 'height', 'points', 'width']);
   const [p0, p1, p2] = l.points;
   near(l.width, Math.hypot(p1[0] - p0[0], p1[1] - p0[1]));
   near(l.height, Math.hypot(p2[0] - p1[0], p2[1] - p1[1]));
-  near(l.angle, Math.atan2(p1[1] - p0[1], p1[0] - p0[0]));
+  // atan2 of v0→v1 is −160°; as a line that is 20°, as the API reports it.
+  near(Math.atan2(p1[1] - p0[1], p1[0] - p0[0]), deg(-160));
+  near(l.angle, deg(20));
   assert.deepEqual(l.center, [50, 60]);
 });
 

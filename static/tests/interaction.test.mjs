@@ -168,9 +168,11 @@ test('a label dragged off the image stops at its border; resizes and rotations s
   c.pointerDown(600, 40);
   for (let k = 1; k <= 8; k++) c.pointerMove(600 + 20 * k, 40 - 30 * k);
   c.pointerUp();
-  assert.ok(insideImage(r, 640, 480), JSON.stringify(r.corners()));
-  near(Math.max(...r.corners().map((p) => p[0])), 639.5, 1e-9, 'it slides along the right border');
-  near(Math.min(...r.corners().map((p) => p[1])), -0.5, 1e-9, 'and the top');
+  // Strictly inside (no rounding may put a corner a hair outside), at the border within a micro-pixel.
+  assert.ok(insideImage(r, 640, 480, 0), JSON.stringify(r.corners()));
+  for (const [x, y] of r.corners()) assert.ok(x <= 639.5 && y >= -0.5, JSON.stringify(r.corners()));
+  near(Math.max(...r.corners().map((p) => p[0])), 639.5, 1e-5, 'it slides along the right border');
+  near(Math.min(...r.corners().map((p) => p[1])), -0.5, 1e-5, 'and the top');
   near(r.w, 16);
 
   const big = c.add(new GraspRect({ cx: 100, cy: 100, w: 60, h: 30 }));

@@ -684,10 +684,10 @@ async fn grab_draw_clamp_and_walk_scenes_by_key() {
     let moved = labels(&c).await[1].clone();
     let pts: Vec<(f64, f64)> = (0..4).map(|k| (num(&moved["points"][k][0]), num(&moved["points"][k][1]))).collect();
     for &(x, y) in &pts {
-        assert!((-0.5 - 1e-9..=639.5 + 1e-9).contains(&x) && (-0.5 - 1e-9..=479.5 + 1e-9).contains(&y), "{moved}");
+        assert!((-0.5..=639.5).contains(&x) && (-0.5..=479.5).contains(&y), "{moved}");
     }
-    assert!(close(pts.iter().map(|p| p.0).fold(f64::MAX, f64::min), -0.5, 1e-6), "at the left border: {moved}");
-    assert!(close(pts.iter().map(|p| p.1).fold(f64::MIN, f64::max), 479.5, 1e-6), "at the bottom: {moved}");
+    assert!(close(pts.iter().map(|p| p.0).fold(f64::MAX, f64::min), -0.5, 1e-5), "at the left border: {moved}");
+    assert!(close(pts.iter().map(|p| p.1).fold(f64::MIN, f64::max), 479.5, 1e-5), "at the bottom: {moved}");
     wait_secs(&c, "return document.getElementById('save-state').textContent.trim() === 'saved'", 10).await;
     let status = text_of(&c, "#status-text").await;
     assert!(status.starts_with("Saved"), "{status}");
