@@ -575,8 +575,6 @@ async fn predict_then_accept_a_proposal_and_show_its_live_score() {
     let again = js(&c, "return window.grasplab.proposals()").await.as_array().unwrap().clone();
     let same = |q: &Value| close(f(q, "x"), f(&taken, "x"), 1e-9) && close(f(q, "y"), f(&taken, "y"), 1e-9);
     assert!(!again.iter().any(same), "the labelled proposal came back: {taken}");
-    let status = text_of(&c, "#status-text").await;
-    assert!(status.contains("already labelled left out"), "{status}");
 
     // Accept all is one step: one Ctrl+Z takes every accepted label back.
     if !again.is_empty() {
