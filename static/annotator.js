@@ -89,6 +89,9 @@ function setupPage() {
     const el = e.target.closest('[data-action]');
     if (el && !el.disabled) {
       e.preventDefault();
+      // A button clicked with the pointer gives the keys back to the views (Space then pans, it does not press
+      // the button again); one pressed from the keyboard keeps the focus.
+      if (e.detail > 0 && el !== document.body) el.blur();
       run(el.dataset.action);
     }
   });
