@@ -759,7 +759,7 @@ async fn grab_draw_clamp_and_walk_scenes_by_key() {
     press(&c, &[Key::Control.into(), Key::Enter.into()]).await;
     wait_scene(&c, b).await;
     assert_eq!(state.store().scene(a).unwrap().status, grasplab::store::SceneStatus::Done);
-    assert_eq!(text_of(&c, ".folder .folder-count").await, "1/3 done");
+    assert_eq!(js(&c, "return document.querySelector('.folder .folder-count').textContent").await, json!("1/3 done"));
     press(&c, &['\u{E00F}']).await; // Page Down
     wait_scene(&c, c3).await;
     press(&c, &['a']).await;
