@@ -127,7 +127,8 @@ const commands = {
     const state = undoStack.redo();
     if (state) restore(state);
   },
-  'mark-done': () => markStatus('done'),
+  // Done toggles: a done scene goes back to in progress (editing alone never un-does a scene).
+  'mark-done': () => markStatus(page.scene?.status === 'done' ? 'in_progress' : 'done'),
   'done-next': doneAndNext,
   'next-scene': () => stepScene(1),
   'previous-scene': () => stepScene(-1),

@@ -95,7 +95,7 @@ export function refresh() {
   saveState.textContent = state;
   saveState.dataset.state = state;
   const button = (action) => document.querySelector(`#toolbar [data-action="${action}"]`);
-  for (const action of ['add-positive', 'add-negative', 'save', 'mark-done', 'mark-in-progress', 'fit']) {
+  for (const action of ['add-positive', 'add-negative', 'save', 'mark-done', 'fit']) {
     button(action).disabled = !hasScene;
   }
   button('remove').disabled = !canvas.selected;
@@ -106,7 +106,6 @@ export function refresh() {
   button('undo').disabled = !undoStack.canUndo;
   button('redo').disabled = !undoStack.canRedo;
   button('mark-done').setAttribute('aria-pressed', String(page.scene?.status === 'done'));
-  button('mark-in-progress').setAttribute('aria-pressed', String(page.scene?.status === 'in_progress'));
   if (!saver.conflict) $('#conflict').hidden = true;
   const order = tree.order();
   const at = page.scene ? order.indexOf(page.scene.id) : -1;
