@@ -577,7 +577,8 @@ async fn predict_then_accept_a_proposal_and_show_its_live_score() {
     assert!(!again.iter().any(same), "the labelled proposal came back: {taken}");
 
     // Accept all is one step: one Ctrl+Z takes every accepted label back.
-    if !again.is_empty() {
+    assert!(!again.is_empty(), "Predict found nothing new to accept");
+    {
         let n1 = labels(&c).await.len();
         c.find(Locator::Css("[data-action=\"accept-proposals\"]")).await.unwrap().click().await.unwrap();
         assert_eq!(labels(&c).await.len(), n1 + again.len());
@@ -657,6 +658,16 @@ async fn grab_draw_clamp_and_walk_scenes_by_key() {
     assert!(close(num(&js(&c, "return window.grasplab.viewport().scale").await), fit * 1.25, 1e-9));
     press(&c, &['-']).await;
     assert!(close(num(&js(&c, "return window.grasplab.viewport().scale").await), fit, 1e-9));
+
+    // Space+drag pans (all views) and draws nothing.
+    let vp0 = js(&c, "return window.grasplab.viewport()").await;
+    let from = client_xy(&c, "ir", 500.0, 400.0).await;
+    drag_holding(&c, from, (from.0 + 60.0, from.1 - 40.0), Some(' ')).await;
+    let vp1 = js(&c, "return window.grasplab.viewport()").await;
+    assert!(close(num(&vp1["tx"]) - num(&vp0["tx"]), 60.0, 1.0), "{vp0} → {vp1}");
+    assert!(close(num(&vp1["ty"]) - num(&vp0["ty"]), -40.0, 1.0), "{vp0} → {vp1}");
+    assert_eq!(labels(&c).await.len(), 1, "Space+drag drew a label");
+    press(&c, &['0']).await;
 
     // 2. A drag on empty image draws a positive along the dragged closing axis, default plates.
     let (gx, gy, len, dir) = (150.0, 350.0, 20.0f64, 30f64.to_radians());
@@ -765,7 +776,8 @@ async fn grab_draw_clamp_and_walk_scenes_by_key() {
     press(&c, &['a']).await;
     wait_scene(&c, b).await;
     // The tree: one Tab stop (the open scene); ↓ moves to the next item, Enter opens it.
-    let stops = js(&c, "return [...document.querySelectorAll('#tree [tabindex=\"0\"]')].map((e) => e.dataset.sceneId)").await;
+    let stops =
+        js(&c, "return [...document.querySelectorAll('#tree [tabindex=\"0\"]')].map((e) => e.dataset.sceneId)").await;
     assert_eq!(stops, json!([b.to_string()]));
     c.find(Locator::Css(&format!("[data-scene-id=\"{b}\"]"))).await.unwrap().click().await.unwrap();
     press(&c, &['\u{E015}']).await; // Arrow Down
