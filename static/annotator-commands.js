@@ -7,7 +7,17 @@ import { api } from './annotator-api.js';
 import { $, say } from './annotator-dom.js';
 import { acceptProposals, predict, showProposals } from './annotator-proposals.js';
 import { nextOpenScene } from './annotator-logic.js';
-import { fitViews, info, refresh, restore, saver, selectScene, showLabels, stepScene, tree } from './annotator-scene.js';
+import {
+  fitViews,
+  info,
+  refresh,
+  restore,
+  saver,
+  selectScene,
+  showLabels,
+  stepScene,
+  tree,
+} from './annotator-scene.js';
 import { canvas, page, undoStack, views } from './annotator-state.js';
 import { STATUS_TEXT } from './annotator-tree.js';
 
@@ -32,7 +42,8 @@ function addLabel(kind) {
 function nudge(dx, dy) {
   const rect = canvas.selected;
   if (!rect) return;
-  const moved = clampCenter({ ...rect.toJSON(), cx: rect.cx + dx, cy: rect.cy + dy }, canvas.imageWidth, canvas.imageHeight);
+  const next = { ...rect.toJSON(), cx: rect.cx + dx, cy: rect.cy + dy };
+  const moved = clampCenter(next, canvas.imageWidth, canvas.imageHeight);
   canvas.modify(rect, moved, 'nudge');
 }
 
@@ -81,7 +92,8 @@ async function reloadTheirs() {
   if (!page.scene) return;
   const version = saver.conflict?.version;
   const ok = window.confirm(
-    `Discard your unsaved changes to “${page.scene.name}” and load the labels saved elsewhere (another tab or annotator)` +
+    `Discard your unsaved changes to “${page.scene.name}” and load the labels saved elsewhere` +
+      ' (another tab or annotator)' +
       `${version == null ? '' : ` (version ${version})`}?`,
   );
   if (!ok) return;

@@ -156,7 +156,8 @@ export function acceptProposals(indices) {
   canvas.addAll(picked.map((g) => new GraspRect({ ...proposalRect(g), kind: 'positive' })));
   const n = picked.length;
   const score = Number.isFinite(picked[0].score) ? ` (score ${scoreText(picked[0].score)})` : '';
-  say(n === 1 ? `Accepted a proposal${score} as a positive label.` : `Accepted ${n} proposals as positives (one undo step).`, 'ok');
+  const one = `Accepted a proposal${score} as a positive label.`;
+  say(n === 1 ? one : `Accepted ${n} proposals as positives (one undo step).`, 'ok');
 }
 
 /** The hover text of a proposal: its score, as the live score will read once it is a label. */

@@ -36,7 +36,8 @@ export const saver = new Saver({
       `Another tab or annotator saved this scene (version ${version ?? '?'}). ` +
       '“Keep mine” overwrites their labels with yours; “Reload theirs” drops your changes.';
     $('#conflict').hidden = false;
-    say('Not saved: someone else saved this scene meanwhile. Choose “Reload theirs” or “Keep mine” (overwrites theirs).', 'warn');
+    const choose = 'Choose “Reload theirs” or “Keep mine” (overwrites theirs).';
+    say(`Not saved: someone else saved this scene meanwhile. ${choose}`, 'warn');
   },
   onError(err) {
     const index = err.problem?.label_index;

@@ -130,7 +130,8 @@ export class SceneTree {
     // Items of folded folders are skipped: they are not on screen.
     const items = [...this.el.querySelectorAll('[data-scene-id]')].filter((i) => i.closest('details').open);
     const at = items.indexOf(item);
-    const to = items[Math.min(items.length - 1, Math.max(0, Number.isFinite(step) ? at + step : step > 0 ? items.length - 1 : 0))];
+    const target = Number.isFinite(step) ? at + step : step > 0 ? items.length - 1 : 0;
+    const to = items[Math.min(items.length - 1, Math.max(0, target))];
     if (!to) return;
     for (const i of items) i.tabIndex = i === to ? 0 : -1;
     to.focus();

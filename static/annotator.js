@@ -21,7 +21,14 @@ import { toImage } from './editor.js';
 import { onKeyDown, onKeyUp, run, toggleHelp } from './annotator-commands.js';
 import { $ } from './annotator-dom.js';
 import { setupFilters } from './annotator-filters.js';
-import { acceptProposals, effectiveModel, liveScore, loadModels, pickModel, proposalTip } from './annotator-proposals.js';
+import {
+  acceptProposals,
+  effectiveModel,
+  liveScore,
+  loadModels,
+  pickModel,
+  proposalTip,
+} from './annotator-proposals.js';
 import { commit, fitViews, info, loadTree, refresh, saver, selectScene } from './annotator-scene.js';
 import { VIEWS, canvas, page, views } from './annotator-state.js';
 

@@ -13,10 +13,10 @@
  * clockwise on screen. Corner 0 is the top-left corner in the rectangle's own frame, then 1, 2, 3 clockwise;
  * v0→v1 is the "width" edge and `angle` is its direction. Nothing here touches `document` or `window` at import.
  *
- * What a left press does (SPEC-free UI policy, see docs/annotator.md): inside a label's outline it moves the label,
- * except within a thin band at the outline where the selected label's handles are; small labels get fewer,
- * smaller handles drawn outside their corners (as Fabric.js hides controls that do not fit); Alt+press always
- * moves. On empty image a drag draws a grasp along its closing axis; Space+drag or the middle button pans.
+ * What a left press does (a UI choice the SPEC leaves open; docs/annotator.md): inside a label's outline it moves
+ * the label, except within a thin band at the outline where the selected label's handles are; small labels get
+ * fewer, smaller handles drawn outside their corners (as Fabric.js hides controls that do not fit); Alt+press
+ * always moves. On empty image a drag draws a grasp along its closing axis; Space+drag or the middle button pans.
  * Moves, resizes and rotations stop at the image border, so a label never leaves the image.
  */
 
@@ -340,7 +340,8 @@ export function contentBounds(width, height, rects = []) {
 export function fitBox(box, viewW, viewH, margin = 4) {
   const bw = box.x1 - box.x0;
   const bh = box.y1 - box.y0;
-  const scale = Math.min(MAX_SCALE, Math.max(MIN_SCALE, Math.min((viewW - 2 * margin) / bw, (viewH - 2 * margin) / bh) || 1));
+  const fitted = Math.min((viewW - 2 * margin) / bw, (viewH - 2 * margin) / bh) || 1;
+  const scale = Math.min(MAX_SCALE, Math.max(MIN_SCALE, fitted));
   return { scale, tx: viewW / 2 - ((box.x0 + box.x1) / 2) * scale, ty: viewH / 2 - ((box.y0 + box.y1) / 2) * scale };
 }
 
@@ -928,7 +929,9 @@ export class GraspCanvas extends Emitter {
    */
   bodyAt(sx, sy) {
     const vp = this.viewport;
-    if (this.selected && hitTest(this.selected, vp, sx, sy, true)) return { target: this.selected, hit: { type: 'move' } };
+    if (this.selected && hitTest(this.selected, vp, sx, sy, true)) {
+      return { target: this.selected, hit: { type: 'move' } };
+    }
     const target = [...this.objects].reverse().find((r) => hitTest(r, vp, sx, sy, false));
     return target ? { target, hit: { type: 'move' } } : null;
   }
@@ -1010,7 +1013,8 @@ export class GraspCanvas extends Emitter {
     } else if (drag.mode === 'scale') {
       const to = [p[0] + drag.grabOffset[0], p[1] + drag.grabOffset[1]];
       const from = localToWorld(start, (drag.hit.hx * start.w) / 2, (drag.hit.hy * start.h) / 2);
-      const at = (t) => resizeRect(start, drag.hit.hx, drag.hit.hy, [from[0] + (to[0] - from[0]) * t, from[1] + (to[1] - from[1]) * t]);
+      const along = (t) => [from[0] + (to[0] - from[0]) * t, from[1] + (to[1] - from[1]) * t];
+      const at = (t) => resizeRect(start, drag.hit.hx, drag.hit.hy, along(t));
       target.set(at(drag.startInside ? furthestInside(at, W, H) : 1));
       event = 'object:scaling';
     } else {
