@@ -8,7 +8,9 @@
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
-use fantoccini::actions::{InputSource, KeyAction, KeyActions, MOUSE_BUTTON_LEFT, MouseActions, PointerAction};
+use fantoccini::actions::{
+    InputSource, KeyAction, KeyActions, MOUSE_BUTTON_LEFT, MOUSE_BUTTON_MIDDLE, MouseActions, PointerAction,
+};
 use fantoccini::key::Key;
 use fantoccini::{Client, ClientBuilder, Locator};
 use grasplab::web::{self, AppState, Config};
@@ -667,6 +669,20 @@ async fn grab_draw_clamp_and_walk_scenes_by_key() {
     assert!(close(num(&vp1["tx"]) - num(&vp0["tx"]), 60.0, 1.0), "{vp0} → {vp1}");
     assert!(close(num(&vp1["ty"]) - num(&vp0["ty"]), -40.0, 1.0), "{vp0} → {vp1}");
     assert_eq!(labels(&c).await.len(), 1, "Space+drag drew a label");
+    // So does the middle button.
+    let mid = MouseActions::new("mouse".into())
+        .then(PointerAction::MoveTo { duration: None, x: from.0.round(), y: from.1.round() })
+        .then(PointerAction::Down { button: MOUSE_BUTTON_MIDDLE })
+        .then(PointerAction::MoveTo {
+            duration: Some(Duration::from_millis(60)),
+            x: from.0.round() - 30.0,
+            y: from.1.round(),
+        })
+        .then(PointerAction::Up { button: MOUSE_BUTTON_MIDDLE });
+    c.perform_actions(mid).await.unwrap();
+    let vp2 = js(&c, "return window.grasplab.viewport()").await;
+    assert!(close(num(&vp2["tx"]) - num(&vp1["tx"]), -30.0, 1.0), "{vp1} → {vp2}");
+    assert_eq!(labels(&c).await.len(), 1, "the middle button drew a label");
     press(&c, &['0']).await;
 
     // 2. A drag on empty image draws a positive along the dragged closing axis, default plates.
@@ -760,13 +776,22 @@ async fn grab_draw_clamp_and_walk_scenes_by_key() {
     .await;
     assert_eq!(icon, json!([200, "image/svg+xml"]));
 
+    // 2. `1` puts a grasp-sized positive at the pointer (over the depth view here).
+    let over = client_xy(&c, "depth", 500.0, 100.0).await;
+    hover(&c, (over.0 - 20.0, over.1 - 20.0), over).await;
+    press(&c, &['1']).await;
+    let placed = labels(&c).await[2].clone();
+    assert_eq!(placed["class"], "positive");
+    assert!(close(centre(&placed).0, 500.0, 1.0 / fit) && close(centre(&placed).1, 100.0, 1.0 / fit), "{placed}");
+    assert!(close(num(&placed["width"]), 24.0, 1e-9) && close(num(&placed["height"]), 12.0, 1e-9), "{placed}");
+
     // 6. Scenes by key: D and Page Down go on, A and Page Up back; Ctrl+Enter marks done and goes
     //    to the next scene not done; the folder header counts done scenes.
     press(&c, &['d']).await;
     wait_scene(&c, b).await;
     press(&c, &['\u{E00E}']).await; // Page Up
     wait_scene(&c, a).await;
-    assert_eq!(labels(&c).await.len(), 2, "the clamped label came back from the server");
+    assert_eq!(labels(&c).await.len(), 3, "the clamped label came back from the server");
     press(&c, &[Key::Control.into(), Key::Enter.into()]).await;
     wait_scene(&c, b).await;
     assert_eq!(state.store().scene(a).unwrap().status, grasplab::store::SceneStatus::Done);
