@@ -507,10 +507,12 @@ async fn predict_then_accept_a_proposal_and_show_its_live_score() {
     let prefix = format!("{} grasp{} in ", proposals.len(), if proposals.len() == 1 { "" } else { "s" });
     assert!(status.starts_with(&prefix) && status.contains(" ms (grasp-ir-depth)"), "{status}");
 
-    // Hover the best proposal's line, a little off its centre (on the way to a plate): the tip shows
+    // Hover a proposal's line, a little off its centre (on the way to a plate): the tip shows
     // its score. Then click it there: it becomes a label.
-    let g = &proposals[0];
+    // The one scored least like a sure thing (nearest 0.5), so that two equal scores mean something.
     let f = |v: &Value, k: &str| v[k].as_f64().unwrap();
+    let g =
+        proposals.iter().min_by(|a, b| (f(a, "score") - 0.5).abs().total_cmp(&(f(b, "score") - 0.5).abs())).unwrap();
     let (theta, width_px) = (f(g, "theta"), f(g, "width_px"));
     let at = (f(g, "x") + 0.6 * width_px * theta.cos(), f(g, "y") + 0.6 * width_px * theta.sin());
     let p = client_xy(&c, "depth", at.0, at.1).await;
