@@ -1,5 +1,9 @@
-/** The info panel under the views: type the selected rectangle's centre, size and angle. */
-import { MIN_SIZE, graspAxis } from './editor.js';
+/**
+ * The info panel under the views: type the selected rectangle's centre, size and grasp θ. θ is the grasp
+ * orientation of SPEC §2/§4 (the closing axis, perpendicular to the longest edge) in [0°, 180°), the one angle
+ * the page shows; the rotation badge shows the same number.
+ */
+import { MIN_SIZE, angleForGraspTheta, clampCenter, graspAxis } from './editor.js';
 import { $ } from './annotator-dom.js';
 
 /** Shows the selection's geometry and applies typed values as one undoable edit each. */
@@ -17,15 +21,20 @@ export class InfoPanel {
       cy: form.elements.namedItem('cy'),
       w: form.elements.namedItem('w'),
       h: form.elements.namedItem('h'),
-      angle: form.elements.namedItem('angle'),
+      theta: form.elements.namedItem('theta'),
     };
+    /** What `show` last wrote into each field: a field still showing it has not been edited (its rounding is not an
+     * edit, so leaving a field, Enter's blur included, never moves a label by the rounding). */
+    this.shown = {};
     form.addEventListener('submit', (e) => e.preventDefault());
     form.addEventListener('change', (e) => this.apply(e.target));
     form.addEventListener('keydown', (e) => {
       if (e.key === 'Enter' && e.target.name in this.fields) {
+        // Enter commits and hands the keys back to the views: Ctrl+Z then undoes this edit, not the field's text.
         e.preventDefault();
+        e.stopPropagation();
         this.apply(e.target);
-        e.target.select?.();
+        e.target.blur();
       }
     });
   }
@@ -39,19 +48,21 @@ export class InfoPanel {
     $('#info-index').textContent = rect ? `#${index + 1} of ${this.canvas.objects.length}` : 'no selection';
     if (!rect) {
       for (const [key, el] of Object.entries(this.fields)) if (key !== 'kind') el.value = '';
-      $('#info-grasp').textContent = '';
       return;
     }
     this.fields.kind.value = rect.kind;
-    this.fields.cx.value = fmt(rect.cx);
-    this.fields.cy.value = fmt(rect.cy);
-    this.fields.w.value = fmt(rect.w);
-    this.fields.h.value = fmt(rect.h);
-    this.fields.angle.value = fmt((rect.angle * 180) / Math.PI);
-    $('#info-grasp').textContent = rect.kind === 'positive' ? `grasp θ ${fmt((graspAxis(rect).theta * 180) / Math.PI)}°` : '';
+    this.shown = {
+      cx: fmt(rect.cx),
+      cy: fmt(rect.cy),
+      w: fmt(rect.w),
+      h: fmt(rect.h),
+      // Rounded to 0.1° and kept under 180 (179.96° would round up to 180).
+      theta: fmt(Math.min(179.9, (graspAxis(rect).theta * 180) / Math.PI)),
+    };
+    for (const [key, text] of Object.entries(this.shown)) this.fields[key].value = text;
   }
 
-  /** Applies one field; an unreadable number puts the current value back. */
+  /** Applies one field; an unreadable number puts the current value back. The label stays inside the image. */
   apply(input) {
     const rect = this.canvas.selected;
     const key = input?.name;
@@ -60,6 +71,7 @@ export class InfoPanel {
       this.canvas.modify(rect, { kind: input.value }, 'info');
       return;
     }
+    if (input.value === this.shown[key]) return;
     const value = Number.parseFloat(input.value);
     if (!Number.isFinite(value)) {
       this.show();
@@ -70,8 +82,10 @@ export class InfoPanel {
       cy: { cy: value },
       w: { w: Math.max(MIN_SIZE, value) }, // a typed size keeps the centre
       h: { h: Math.max(MIN_SIZE, value) },
-      angle: { angle: (value * Math.PI) / 180 },
+      theta: { angle: angleForGraspTheta(rect, (value * Math.PI) / 180) },
     }[key];
-    if (!this.canvas.modify(rect, props, 'info')) this.show();
+    const next = { ...rect.toJSON(), ...props };
+    const inside = clampCenter(next, this.canvas.imageWidth, this.canvas.imageHeight);
+    if (!this.canvas.modify(rect, { ...props, ...inside }, 'info')) this.show();
   }
 }

@@ -18,10 +18,17 @@
  * so whatever happens on one shows on all four as it happens.
  */
 import { toImage } from './editor.js';
-import { onKeyDown, run, toggleHelp } from './annotator-commands.js';
+import { onKeyDown, onKeyUp, run, toggleHelp } from './annotator-commands.js';
 import { $ } from './annotator-dom.js';
 import { setupFilters } from './annotator-filters.js';
-import { acceptProposals, effectiveModel, liveScore, loadModels, pickModel } from './annotator-proposals.js';
+import {
+  acceptProposals,
+  effectiveModel,
+  liveScore,
+  loadModels,
+  pickModel,
+  proposalTip,
+} from './annotator-proposals.js';
 import { commit, fitViews, info, loadTree, refresh, saver, selectScene } from './annotator-scene.js';
 import { VIEWS, canvas, page, views } from './annotator-state.js';
 
@@ -38,7 +45,10 @@ function setupViews() {
       const r = el.getBoundingClientRect();
       const [x, y] = toImage(canvas.viewport, e.clientX - r.left, e.clientY - r.top);
       $('#cursor-pos').textContent = page.scene ? `x ${Math.round(x)}  y ${Math.round(y)}` : '';
+      hoverTip(e.clientX - r.left, e.clientY - r.top, e.clientX, e.clientY);
     });
+    el.addEventListener('pointerleave', () => hoverTip());
+    el.addEventListener('pointerdown', () => hoverTip());
   }
   canvas.on('viewport:changed', ({ viewport }) => {
     $('#zoom').textContent = `${Math.round(viewport.scale * 100)}%`;
@@ -66,16 +76,36 @@ function setupViews() {
   });
 }
 
+/** Shows the score of the proposal under the pointer (screen point `sx, sy` of a view) beside it, or hides it. */
+function hoverTip(sx, sy, clientX, clientY) {
+  const tip = $('#hover-tip');
+  const found = sx === undefined || canvas.drag ? null : canvas.pick(sx, sy);
+  const p = found?.proposal !== undefined ? canvas.proposals[found.proposal] : null;
+  if (!p) {
+    tip.hidden = true;
+    return;
+  }
+  tip.textContent = proposalTip(p);
+  tip.hidden = false;
+  tip.style.left = `${Math.min(clientX + 14, window.innerWidth - tip.offsetWidth - 4)}px`;
+  tip.style.top = `${Math.max(4, clientY - 28)}px`;
+}
+
 function setupPage() {
   document.addEventListener('click', (e) => {
     const el = e.target.closest('[data-action]');
     if (el && !el.disabled) {
       e.preventDefault();
+      // A button clicked with the pointer gives the keys back to the views (Space then pans, it does not press
+      // the button again); one pressed from the keyboard keeps the focus.
+      if (e.detail > 0 && el !== document.body) el.blur();
       run(el.dataset.action);
     }
   });
   $('#shortcuts').addEventListener('click', (e) => e.target.id === 'shortcuts' && toggleHelp(false));
   document.addEventListener('keydown', onKeyDown);
+  document.addEventListener('keyup', onKeyUp);
+  window.addEventListener('blur', () => (canvas.spaceHeld = false)); // the key-up may never come
   $('#model').addEventListener('change', (e) => {
     pickModel(e.target.value);
     e.target.blur(); // give the keys back to the editor
@@ -113,6 +143,13 @@ window.grasplab = {
   version: () => saver.version,
   selected: () => canvas.selectedIndex,
   proposals: () => canvas.proposals.map((p) => ({ ...p })),
+  status: () => page.scene?.status ?? null,
+  viewport: () => ({ ...canvas.viewport }),
+  /** Sets the zoom (screen px per image px) with image point (x, y) in the middle of the views. */
+  zoomTo: (scale, x, y) => {
+    const v = views.ir;
+    canvas.setViewport({ scale, tx: v.width / 2 - x * scale, ty: v.height / 2 - y * scale });
+  },
   model: () => effectiveModel(),
   viewToClient: (view, x, y) => {
     if (!views[view]) throw new Error(`no view "${view}" (ir, depth, rgb, gt)`);

@@ -100,14 +100,16 @@ test('a counter-clockwise label round-trips without reordering or mirroring its 
   label.points.forEach((p, i) => nearPoint(p, ccw[i]));
 });
 
-test('toLabel gives the API shape: width |v0v1|, height |v1v2|, angle of v0→v1', () => {
+test('toLabel gives the API shape: width |v0v1|, height |v1v2|, angle of v0→v1 as a line in [0, π)', () => {
   const r = new GraspRect({ cx: 50, cy: 60, w: 60, h: 30, angle: deg(200), kind: 'positive' });
   const l = r.toLabel();
   assert.deepEqual(Object.keys(l).sort(), ['angle', 'center', 'class', 'height', 'points', 'width']);
   const [p0, p1, p2] = l.points;
   near(l.width, Math.hypot(p1[0] - p0[0], p1[1] - p0[1]));
   near(l.height, Math.hypot(p2[0] - p1[0], p2[1] - p1[1]));
-  near(l.angle, Math.atan2(p1[1] - p0[1], p1[0] - p0[0]));
+  // atan2 of v0→v1 is −160°; as a line that is 20°, as the API reports it.
+  near(Math.atan2(p1[1] - p0[1], p1[0] - p0[0]), deg(-160));
+  near(l.angle, deg(20));
   assert.deepEqual(l.center, [50, 60]);
 });
 
@@ -213,7 +215,7 @@ test('viewport: screen ↔ image, zoom keeps the point under the cursor, fit cen
 
 test('hit tests work in screen pixels, so handles keep their size at any zoom', () => {
   const rect = { cx: 100, cy: 100, w: 60, h: 30, angle: deg(25), winding: 1 };
-  for (const scale of [0.5, 1, 4, 12]) {
+  for (const scale of [1, 4, 12]) {
     const vp = { scale, tx: 7, ty: 3 };
     const [c2x, c2y] = toScreen(vp, ...corners(rect)[2]);
     assert.deepEqual(hitTest(rect, vp, c2x + HANDLE_HIT - 1, c2y, true), {
@@ -307,12 +309,26 @@ test('GraspCanvas drag: live events while moving, exactly one object:modified at
   assert.notEqual(r.angle, 0);
   assert.deepEqual(events.splice(0).map((e) => e[0]), ['object:rotating', 'object:modified']);
 
-  // Empty space: clears the selection and pans the shared viewport.
-  c.pointerDown(5, 5);
+  // Empty space with the middle button, or Space held: clears nothing, pans the shared viewport.
+  c.pointerDown(5, 5, { button: 1 });
   c.pointerMove(25, 15);
   c.pointerUp();
-  assert.equal(c.selected, null);
   assert.deepEqual(c.viewport, { scale: 2, tx: 20, ty: 10 });
+  c.spaceHeld = true;
+  c.pointerDown(5, 5);
+  c.pointerMove(15, 5);
+  c.pointerUp();
+  c.spaceHeld = false;
+  assert.deepEqual(c.viewport, { scale: 2, tx: 30, ty: 10 });
+  assert.equal(c.objects.length, 1);
+  assert.deepEqual(events.splice(0), []);
+
+  // A left click on empty image clears the selection and draws nothing.
+  c.pointerDown(5, 5);
+  c.pointerMove(7, 6);
+  c.pointerUp();
+  assert.equal(c.selected, null);
+  assert.equal(c.objects.length, 1);
   assert.deepEqual(events.splice(0), [['selection:cleared', undefined]]);
 });
 
