@@ -9,6 +9,7 @@ use grasplab::camera::Camera;
 use grasplab::demo::DEMO_SCENES;
 use grasplab::imaging::Limits;
 use grasplab::labels::LabelClass;
+use grasplab::progress::Progress;
 use grasplab::synth::{Family, SynthParams};
 
 use super::args::{CameraArgs, DataArgs};
@@ -118,11 +119,14 @@ impl TryFrom<&SynthArgs> for SynthParams {
 pub fn synth(a: SynthArgs) -> Result<(), CliError> {
     let params = SynthParams::try_from(&a)?;
     let start = Instant::now();
+    let mut bar = Progress::new("scenes", a.scenes);
     grasplab::synth::generate(&a.out, a.scenes, a.seed, &params, |name, scene| {
         let pos = scene.labels.iter().filter(|l| l.class == LabelClass::Positive).count();
         println!("{name} ({}): {pos} positive, {} negative labels", scene.family, scene.labels.len() - pos);
+        bar.inc();
     })
     .context(a.out.display())?;
+    bar.finish();
     println!("{} scenes in {} ({:.1} s)", a.scenes, a.out.display(), start.elapsed().as_secs_f64());
     if let Some(path) = &a.contact_sheet {
         let sheet = grasplab::synth::contact_sheet(a.seed, &params);
