@@ -7,10 +7,17 @@
 //! - `classify/900-poses-one-patch`: `scoring::classify` as `POST /classify` runs it, on 900
 //!   poses sharing one patch cut from the image (SPEC §5): the trunk once (target: ≤ 5 ms).
 //! - `parts/*`: the pieces — patch extraction, trunk, head over 900 poses.
+//! - `remote/multigrasp-exact/640x480`: the default method with the network on a second
+//!   grasplab in role inference over loopback HTTP (`serve --backend`; each candidate patch one
+//!   Open Inference Protocol call with binary tensors), beside `local/…`, the same here (issue
+//!   target: the remote adds ≤ 150 ms).
 //!
-//! Run: `cargo bench --bench inference` (`GRASPLAB_BENCH_MODELS=DIR` benches another models folder).
+//! Run: `cargo bench --bench inference` (`GRASPLAB_BENCH_MODELS=DIR` benches another models
+//! folder); `cargo bench --bench inference -- remote` the remote comparison alone.
 
 use std::path::Path;
+use std::sync::Arc;
+use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use grasplab::classifier::Model;
@@ -62,5 +69,54 @@ fn bench(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench);
+/// The default method with the network here and on a role-inference server over loopback.
+fn remote(c: &mut Criterion) {
+    let scene = render(2017, &SynthParams::default());
+    let shot = Shot { depth: &scene.depth, ir: Some(&scene.ir), fx: scene.fx, gripper: Gripper::default() };
+    // The backend is a second process, as deployed (in this one its inference and the client's
+    // blocked network calls would share one rayon pool).
+    let mut server = std::process::Command::new(env!("CARGO_BIN_EXE_grasplab"))
+        .args(["serve", "--role", "inference", "--bind", "127.0.0.1:0"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("grasplab serve");
+    let mut line = String::new();
+    let stdout = server.stdout.take().expect("stdout");
+    std::io::BufRead::read_line(&mut std::io::BufReader::new(stdout), &mut line).expect("serving line");
+    let url = line.trim().trim_start_matches("grasplab serving ").to_string();
+    let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().expect("runtime");
+    let backend =
+        grasplab::web::backend::Backend::new(&url, Duration::from_secs(30), runtime.handle().clone()).expect("backend");
+    let backend: Arc<dyn grasplab::classifier::Remote> = Arc::new(backend);
+    let model = grasplab::classifier::Registry::one(None, "grasp-ir-depth").expect("model");
+    let far = model.with_remote(backend);
+    let mut g = c.benchmark_group("remote");
+    g.sample_size(20);
+    let opts = Options::default();
+    // The first call waits until the backend has loaded its models (503 until then).
+    let started = std::time::Instant::now();
+    let remote_grasps = loop {
+        match multigrasp::run(&far, &shot, &opts) {
+            Ok(out) => break out.grasps,
+            Err(e) if started.elapsed() < Duration::from_secs(30) => {
+                eprintln!("waiting for the backend: {e}");
+                std::thread::sleep(Duration::from_millis(100));
+            }
+            Err(e) => panic!("backend: {e}"),
+        }
+    };
+    assert_eq!(multigrasp::run(&model, &shot, &opts).expect("local").grasps, remote_grasps, "remote ≠ local");
+    g.bench_function("local/multigrasp-exact/640x480", |b| {
+        b.iter(|| multigrasp::run(&model, &shot, &opts).expect("multigrasp"))
+    });
+    g.bench_function("remote/multigrasp-exact/640x480", |b| {
+        b.iter(|| multigrasp::run(&far, &shot, &opts).expect("multigrasp"))
+    });
+    g.finish();
+    let _ = server.kill();
+    let _ = server.wait();
+}
+
+criterion_group!(benches, bench, remote);
 criterion_main!(benches);

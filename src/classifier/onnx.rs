@@ -8,7 +8,6 @@
 //! each of [`FIXED_POSE_COUNTS`].
 
 use std::collections::HashSet;
-use std::path::Path;
 use std::sync::Arc;
 
 use tract_onnx::pb;
@@ -50,11 +49,11 @@ impl Plans {
         FIXED_POSE_COUNTS.iter().position(|&k| k == n).and_then(|i| self.fixed.get(i)).unwrap_or(&self.symbolic)
     }
 
-    /// Loads `onnx` for patches of `channels` channels and builds every plan. Errors are tract's
-    /// messages.
-    pub fn load(onnx: &Path, channels: usize) -> Result<Self, String> {
+    /// Loads the ONNX file `onnx` (its bytes) for patches of `channels` channels and builds
+    /// every plan. Errors are tract's messages.
+    pub fn load(onnx: &[u8], channels: usize) -> Result<Self, String> {
         let fw = tract_onnx::onnx();
-        let proto = fw.proto_model_for_path(onnx).map_err(message)?;
+        let proto = fw.proto_model_for_read(&mut std::io::Cursor::new(onnx)).map_err(message)?;
         let patch_fact = || -> InferenceFact { f32::fact([1, channels, INPUT_SIZE, INPUT_SIZE]).into() };
         let pose_fact = |n: TDim| -> InferenceFact { f32::fact([1.to_dim(), n, 3.to_dim()]).into() };
 
@@ -211,4 +210,55 @@ fn with_symbol(fact: &TypedFact, n: &TDim) -> InferenceFact {
 
 fn output_facts(model: &TypedModel) -> TractResult<Vec<TypedFact>> {
     (0..model.outputs.len()).map(|i| model.output_fact(i).cloned()).collect()
+}
+
+/// A Triton `config.pbtxt` for the ONNX file `onnx` served as `name` by onnxruntime: every
+/// graph input and output with its datatype and dimensions, symbolic ones (`P`, `N`) as -1.
+/// `max_batch_size: 0`: the first dimension is the model's own `P`, not a Triton batch.
+pub fn triton_config(name: &str, onnx: &[u8]) -> Result<String, String> {
+    use std::fmt::Write;
+    let proto = tract_onnx::onnx().proto_model_for_read(&mut std::io::Cursor::new(onnx)).map_err(message)?;
+    let graph = proto.graph.as_ref().ok_or("no graph")?;
+    let initialisers: HashSet<&str> = graph.initializer.iter().map(|t| t.name.as_str()).collect();
+    let section = |values: &[pb::ValueInfoProto]| -> Result<String, String> {
+        let mut out = Vec::new();
+        for v in values.iter().filter(|v| !initialisers.contains(v.name.as_str())) {
+            let Some(pb::type_proto::Value::TensorType(t)) = v.r#type.as_ref().and_then(|t| t.value.as_ref()) else {
+                return Err(format!("{} is not a tensor", v.name));
+            };
+            let datatype = match t.elem_type {
+                1 => "TYPE_FP32",
+                2 => "TYPE_UINT8",
+                4 => "TYPE_UINT16",
+                6 => "TYPE_INT32",
+                7 => "TYPE_INT64",
+                9 => "TYPE_BOOL",
+                11 => "TYPE_FP64",
+                other => return Err(format!("{}: ONNX element type {other} has no Triton datatype here", v.name)),
+            };
+            let dims: Vec<String> = t
+                .shape
+                .as_ref()
+                .ok_or_else(|| format!("{} has no shape", v.name))?
+                .dim
+                .iter()
+                .map(|d| match d.value {
+                    Some(pb::tensor_shape_proto::dimension::Value::DimValue(n)) if n > 0 => n.to_string(),
+                    _ => "-1".to_string(),
+                })
+                .collect();
+            out.push(format!(
+                "  {{\n    name: \"{}\"\n    data_type: {datatype}\n    dims: [ {} ]\n  }}",
+                v.name,
+                dims.join(", ")
+            ));
+        }
+        Ok(out.join(",\n"))
+    };
+    let mut text = String::new();
+    let _ = writeln!(text, "name: \"{name}\"\nplatform: \"onnxruntime_onnx\"\nmax_batch_size: 0");
+    let _ = writeln!(text, "input [\n{}\n]", section(&graph.input)?);
+    let _ = writeln!(text, "output [\n{}\n]", section(&graph.output)?);
+    let _ = writeln!(text, "version_policy: {{ latest: {{ num_versions: 1 }} }}");
+    Ok(text)
 }

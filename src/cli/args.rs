@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use clap::Args;
 use grasplab::camera::{Camera, DEFAULT_DEPTH_SCALE, DEFAULT_FX};
-use grasplab::classifier::{DEFAULT_MODEL, DEFAULT_MODELS_DIR, Model};
+use grasplab::classifier::{DEFAULT_MODEL, Model, Registry};
 use grasplab::gripper::Gripper;
 use grasplab::imaging::{self, DepthImage, IrImage, Limits};
 use grasplab::patch::Shot;
@@ -77,18 +77,20 @@ impl DataArgs {
     }
 }
 
-/// The models folder.
+/// A models folder over the compiled-in models.
 #[derive(Args)]
 pub struct ModelsArgs {
-    /// Models folder.
-    #[arg(long, default_value = DEFAULT_MODELS_DIR)]
-    pub models: PathBuf,
+    /// Models folder (e.g. ./models of a checkout): its NAME.onnx + NAME.json add to or replace
+    /// the models compiled into the binary, by name.
+    #[arg(long, env = "GRASPLAB_MODELS")]
+    pub models: Option<PathBuf>,
 }
 
 impl ModelsArgs {
-    /// Loads the model `name` (`MODELS/NAME.onnx` with its card).
+    /// Loads the model `name`: `MODELS/NAME.onnx` with its card if the folder has it, else the
+    /// compiled-in one.
     pub fn load(&self, name: &str) -> Result<Model, CliError> {
-        load_model(&self.models.join(format!("{name}.onnx")))
+        Registry::one(self.models.as_deref(), name).plain()
     }
 }
 
@@ -108,7 +110,7 @@ pub struct ShotArgs {
     ir: Option<PathBuf>,
     #[command(flatten)]
     camera: CameraArgs,
-    /// Model name (MODELS/NAME.onnx with its card).
+    /// Model name (compiled in, or MODELS/NAME.onnx with its card).
     #[arg(long, default_value = DEFAULT_MODEL)]
     model: String,
     #[command(flatten)]

@@ -2,6 +2,7 @@
 //! the wiring of each command. One file per command group; the shared flags are in [`args`].
 
 mod args;
+mod deploy;
 mod ground_truth;
 mod inference;
 mod scenes;
@@ -44,6 +45,8 @@ enum Command {
     Backup(serve::BackupArgs),
     /// Run an ONNX model through tract on numpy inputs (patches [P, C, 224, 224], poses [P, N, 3]).
     ScoreNpy(inference::ScoreNpyArgs),
+    /// Write the networks as a Triton model repository (NAME/1/model.onnx + NAME/config.pbtxt).
+    ExportTriton(deploy::ExportTritonArgs),
 }
 
 impl Cli {
@@ -66,6 +69,7 @@ impl Cli {
             Command::Multigrasp(a) => inference::multigrasp(a),
             Command::Backup(a) => serve::backup(a),
             Command::ScoreNpy(a) => inference::score_npy(a),
+            Command::ExportTriton(a) => deploy::export_triton(a),
         }
     }
 }

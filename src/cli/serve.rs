@@ -7,12 +7,11 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use clap::{Args, ValueEnum};
-use grasplab::classifier::DEFAULT_MODELS_DIR;
 use grasplab::demo::Demo;
 use grasplab::imaging::{DEFAULT_MAX_SIZE, Limits};
 use grasplab::ingest::SceneSource;
 use grasplab::store::DEFAULT_DATA_DIR;
-use grasplab::web::{self, Config};
+use grasplab::web::{self, Config, Role};
 
 use super::args::DataArgs;
 use super::{CliError, Context};
@@ -26,18 +25,38 @@ enum LogFormat {
     Json,
 }
 
+/// `--role`.
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum RoleArg {
+    /// The store, the annotator, the app API and inference.
+    All,
+    /// Inference only: no store, no annotator, no data folder (replicas behind a load balancer).
+    Inference,
+}
+
 /// Flags of `grasplab serve`.
 #[derive(Args)]
 pub struct ServeArgs {
     /// Listen address.
     #[arg(long, env = "GRASPLAB_BIND", default_value_t = Config::DEFAULT_BIND)]
     bind: SocketAddr,
-    /// Data folder (holds grasplab.sqlite).
+    /// What to serve.
+    #[arg(long, env = "GRASPLAB_ROLE", value_enum, default_value_t = RoleArg::All)]
+    role: RoleArg,
+    /// Data folder (holds grasplab.sqlite; role all only).
     #[arg(long, env = "GRASPLAB_DATA", default_value = DEFAULT_DATA_DIR)]
     data: PathBuf,
-    /// Models folder.
-    #[arg(long, default_value = DEFAULT_MODELS_DIR)]
-    models: PathBuf,
+    /// Models folder: its NAME.onnx + NAME.json add to or replace the compiled-in models by
+    /// name, and POST /api/models/reload reads it again. Without it the compiled-in models serve.
+    #[arg(long, env = "GRASPLAB_MODELS")]
+    models: Option<PathBuf>,
+    /// Run the networks on this Open Inference Protocol v2 server (http://HOST:PORT: another
+    /// grasplab in role inference, Triton, KServe); patches are still cut here.
+    #[arg(long, env = "GRASPLAB_BACKEND")]
+    backend: Option<String>,
+    /// Seconds one call to the backend may take (connecting included) before 503.
+    #[arg(long, default_value_t = Config::DEFAULT_BACKEND_TIMEOUT_S)]
+    backend_timeout_s: u64,
     /// Do not seed a new data folder with synthetic demo scenes.
     #[arg(long)]
     no_demo: bool,
@@ -79,10 +98,21 @@ impl TryFrom<&ServeArgs> for Config {
             Some(p) => web::auth::read_tokens(p).plain()?,
             None => Vec::new(),
         };
+        if let Some(url) = &a.backend {
+            // The URL's shape is checked here, so a typo fails the start, not every request.
+            let check = web::backend::Backend::check_url(url);
+            check.map_err(|e| CliError::msg(format!("--backend {url}: {e}")))?;
+        }
         let config = Config {
             bind: a.bind,
+            role: match a.role {
+                RoleArg::All => Role::All,
+                RoleArg::Inference => Role::Inference,
+            },
             data: a.data.clone(),
             models: a.models.clone(),
+            backend: a.backend.clone(),
+            backend_timeout: Duration::from_secs(a.backend_timeout_s),
             max_body: a.max_body_mib * 1024 * 1024,
             limits: Limits::square(a.max_size),
             workers: a.workers,
@@ -110,7 +140,8 @@ pub fn run(a: ServeArgs) -> Result<(), CliError> {
     let config = Config::try_from(&a)?;
     tracing::info!(?config, "starting");
     // Seeding is wiring: the server stores what it is handed and knows nothing of synthesis.
-    let seed: Option<Arc<dyn SceneSource>> = if a.no_demo { None } else { Some(Arc::new(Demo)) };
+    let seed: Option<Arc<dyn SceneSource>> =
+        if a.no_demo || config.role == Role::Inference { None } else { Some(Arc::new(Demo)) };
     let rt = tokio::runtime::Runtime::new().context("cannot start the async runtime")?;
     rt.block_on(async move {
         let state = web::AppState::open_seeded(config.clone(), seed).plain()?;

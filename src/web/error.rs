@@ -127,8 +127,17 @@ impl From<IngestError> for AppError {
 impl From<crate::classifier::ClassifierError> for AppError {
     fn from(e: crate::classifier::ClassifierError) -> Self {
         use crate::classifier::ClassifierError as C;
+        use crate::classifier::RemoteError as R;
         match &e {
             C::Input { field, .. } => Self::invalid(field, e.to_string()),
+            C::Remote { error: R::Unavailable(_), .. } => {
+                let mut p = Self::new(StatusCode::SERVICE_UNAVAILABLE, "Backend unavailable", e.to_string());
+                p.retry_after = Some(1);
+                p
+            }
+            C::Remote { error: R::BadAnswer(_), .. } => {
+                Self::new(StatusCode::BAD_GATEWAY, "Bad gateway", e.to_string())
+            }
             C::Card { .. } | C::Load { .. } | C::Run { .. } => Self::internal(e),
         }
     }

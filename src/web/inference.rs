@@ -104,7 +104,7 @@ async fn read_fields(mut multipart: Multipart, allowed: &[&str]) -> Result<Field
 
 /// The detection options of a request, checked. The principal point is checked against the
 /// image's `width`×`height` (before decoding, pass `u32::MAX` for both to check the rest).
-fn options(d: &SceneMultigrasp, width: u32, height: u32) -> Result<Options, AppError> {
+pub(super) fn options(d: &SceneMultigrasp, width: u32, height: u32) -> Result<Options, AppError> {
     let method = match d.method.as_deref() {
         None => Method::default(),
         Some(name) => Method::from_name(name)
@@ -140,7 +140,7 @@ fn options(d: &SceneMultigrasp, width: u32, height: u32) -> Result<Options, AppE
 }
 
 /// Looks a model up, or says which exist.
-fn model(state: &AppState, name: Option<&str>) -> Result<Arc<Model>, AppError> {
+pub(super) fn model(state: &AppState, name: Option<&str>) -> Result<Arc<Model>, AppError> {
     let name = name.unwrap_or(DEFAULT_MODEL);
     let registry = state.models()?;
     match registry.models.get(name) {
@@ -285,7 +285,7 @@ pub async fn scene_classify(
     let Json(req) = body?;
     let m = model(&state, req.model.as_deref())?;
     let max_poses = state.config().max_poses;
-    let store = state.store().clone();
+    let store = state.try_store()?.clone();
     state
         .inference(move || {
             let img = scene_images(&store, id)?;
@@ -305,7 +305,7 @@ pub async fn scene_multigrasp(
     let req = body.map(|Json(b)| b).unwrap_or_default();
     let m = model(&state, req.model.as_deref())?;
     options(&req, u32::MAX, u32::MAX)?;
-    let store = state.store().clone();
+    let store = state.try_store()?.clone();
     state
         .inference(move || {
             let started = Instant::now();
@@ -322,7 +322,10 @@ pub fn models_json(registry: &classifier::Registry) -> Value {
         .models
         .iter()
         .map(|(name, m)| match m {
-            Ok(m) => json!({"name": name, "loaded": true, "channels": m.channels, "card": m.card}),
+            Ok(m) => json!({
+                "name": name, "loaded": true, "channels": m.channels, "card": m.card,
+                "source": m.source.describe(), "backend": m.backend(),
+            }),
             Err(e) => json!({"name": name, "loaded": false, "error": e.to_string()}),
         })
         .collect();
@@ -335,8 +338,8 @@ pub async fn list_models(State(state): State<AppState>) -> Result<Json<Value>, A
     Ok(Json(models_json(&registry)))
 }
 
-/// `POST /api/models/reload`: loads `models/` again and swaps it in; requests in flight finish
-/// on the models they started with.
+/// `POST /api/models/reload`: reads the models folder again (`--models`; the compiled-in models
+/// stay planned) and swaps the set in; requests in flight finish on the models they started with.
 pub async fn reload_models(State(state): State<AppState>) -> Result<Json<Value>, AppError> {
     let registry = state.load_models().await?;
     Ok(Json(models_json(&registry)))

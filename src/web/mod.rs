@@ -3,10 +3,12 @@
 //! Handlers stay thin: they parse, call the library on the blocking pool, and map errors.
 
 pub mod auth;
+pub mod backend;
 mod error;
 mod inference;
 mod labels;
 pub mod metrics;
+pub mod oip;
 pub mod openapi;
 mod pages;
 mod queue;
@@ -36,16 +38,47 @@ use crate::imaging::Limits;
 use crate::ingest::SceneSource;
 use crate::store::Store;
 
+/// What a server serves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Role {
+    /// Everything: the store, the annotator, the app API and inference.
+    #[default]
+    All,
+    /// Inference only (`/classify`, `/multigrasp`, the models, `/v2` of the Open Inference
+    /// Protocol, health and metrics): no store, no annotator, no data folder, so any number of
+    /// replicas can run behind a load balancer.
+    Inference,
+}
+
+impl Role {
+    /// The role of a `--role` value.
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "all" => Some(Self::All),
+            "inference" => Some(Self::Inference),
+            _ => None,
+        }
+    }
+}
+
 /// Server configuration (the `serve` command's options). Its defaults are the associated
 /// constants, which the command line shows as its own.
 #[derive(Debug, Clone)]
 pub struct Config {
     /// Listen address.
     pub bind: SocketAddr,
-    /// Data folder holding `grasplab.sqlite`.
+    /// What the server serves.
+    pub role: Role,
+    /// Data folder holding `grasplab.sqlite` (role `all` only).
     pub data: PathBuf,
-    /// Models folder.
-    pub models: PathBuf,
+    /// A models folder whose models add to or replace the compiled-in ones by name
+    /// (`classifier::Registry::load`); `None`: the compiled-in models alone.
+    pub models: Option<PathBuf>,
+    /// An Open Inference Protocol v2 server (`http://HOST:PORT`) that runs the networks;
+    /// `None`: they run here. Patches are cut here either way.
+    pub backend: Option<String>,
+    /// Longest one call to the backend may take.
+    pub backend_timeout: Duration,
     /// Largest accepted request body in bytes.
     pub max_body: usize,
     /// Image size limits.
@@ -90,6 +123,8 @@ impl Config {
     pub const DEFAULT_REQUEST_TIMEOUT_S: u64 = 60;
     /// Default drain timeout after SIGTERM, seconds.
     pub const DEFAULT_DRAIN_TIMEOUT_S: u64 = 30;
+    /// Default longest call to the inference backend, seconds.
+    pub const DEFAULT_BACKEND_TIMEOUT_S: u64 = 10;
 
     /// Refuses an open server (no tokens) on anything but a loopback address.
     pub fn check_access(&self) -> Result<(), OpenServerError> {
@@ -104,8 +139,11 @@ impl Default for Config {
     fn default() -> Self {
         Self {
             bind: Self::DEFAULT_BIND,
+            role: Role::default(),
             data: PathBuf::from(crate::store::DEFAULT_DATA_DIR),
-            models: PathBuf::from(crate::classifier::DEFAULT_MODELS_DIR),
+            models: None,
+            backend: None,
+            backend_timeout: Duration::from_secs(Self::DEFAULT_BACKEND_TIMEOUT_S),
             max_body: Self::DEFAULT_MAX_BODY_MIB * 1024 * 1024,
             limits: Limits::default(),
             workers: Self::DEFAULT_WORKERS,
@@ -125,7 +163,8 @@ pub struct AppState {
 }
 
 struct Inner {
-    store: Arc<Store>,
+    /// The store; `None` in role inference.
+    store: Option<Arc<Store>>,
     config: Config,
     /// What an empty store is seeded with, if anything.
     seed: Option<Arc<dyn SceneSource>>,
@@ -142,14 +181,20 @@ struct Inner {
 }
 
 impl AppState {
-    /// Opens the store in the data folder (applying migrations) and builds the state.
+    /// Opens the store in the data folder (applying migrations) and builds the state. In role
+    /// inference no store is opened and the data folder is not touched.
     pub fn open(config: Config) -> Result<Self, crate::store::StoreError> {
         Self::open_seeded(config, None)
     }
 
-    /// [`AppState::open`], with the scenes an empty store is seeded with when serving starts.
+    /// [`AppState::open`], with the scenes an empty store is seeded with when serving starts
+    /// (role all).
     pub fn open_seeded(config: Config, seed: Option<Arc<dyn SceneSource>>) -> Result<Self, crate::store::StoreError> {
-        let store = Arc::new(Store::open_dir(&config.data)?);
+        let store = match config.role {
+            Role::All => Some(Arc::new(Store::open_dir(&config.data)?)),
+            Role::Inference => None,
+        };
+        let seed = seed.filter(|_| store.is_some());
         let queue = WorkQueue::new(config.workers, config.queue);
         let access = auth::Access::new(config.tokens.clone());
         let state = AppState {
@@ -169,8 +214,17 @@ impl AppState {
     }
 
     /// The store.
+    ///
+    /// # Panics
+    ///
+    /// In role inference, which has none; request handlers use [`AppState::try_store`].
     pub fn store(&self) -> &Arc<Store> {
-        &self.inner.store
+        self.inner.store.as_ref().expect("role inference has no store")
+    }
+
+    /// The store, or 404 in role inference (whose router serves no route that needs it).
+    pub fn try_store(&self) -> Result<&Arc<Store>, AppError> {
+        self.inner.store.as_ref().ok_or_else(|| AppError::not_found("this server (role inference) has no store"))
     }
 
     /// The metrics.
@@ -194,7 +248,7 @@ impl AppState {
         T: Send + 'static,
         F: FnOnce(&Store) -> Result<T, AppError> + Send + 'static,
     {
-        let store = self.inner.store.clone();
+        let store = self.try_store()?.clone();
         tokio::task::spawn_blocking(move || f(&store)).await?
     }
 
@@ -206,14 +260,33 @@ impl AppState {
         self.inner.models.read().map(|r| r.clone()).map_err(|_| AppError::internal("model registry lock poisoned"))
     }
 
-    /// Loads every model of the models folder (off the runtime) and swaps the set in.
+    /// Loads the models (off the runtime) and swaps the set in: the compiled-in ones (planned
+    /// once per process), then the models folder's, read again on every call — which is how a
+    /// retrained model is served without a restart (`POST /api/models/reload`). With a backend,
+    /// only the cards are read and the networks run there.
     pub async fn load_models(&self) -> Result<Arc<Registry>, AppError> {
-        let dir = self.inner.config.models.clone();
+        let config = &self.inner.config;
+        let dir = config.models.clone();
+        let remote: Option<Arc<dyn crate::classifier::Remote>> = match &config.backend {
+            Some(url) => Some(Arc::new(
+                backend::Backend::new(url, config.backend_timeout, tokio::runtime::Handle::current())
+                    .map_err(|e| AppError::internal(format!("--backend {url}: {e}")))?,
+            )),
+            None => None,
+        };
         let started = std::time::Instant::now();
-        let registry = Arc::new(tokio::task::spawn_blocking(move || Registry::load_dir(&dir)).await?);
+        let registry = Arc::new(
+            tokio::task::spawn_blocking(move || match &remote {
+                Some(r) => Registry::remote(dir.as_deref(), r),
+                None => Registry::load(dir.as_deref()),
+            })
+            .await?,
+        );
         for (name, m) in &registry.models {
             match m {
-                Ok(_) => tracing::info!(model = %name, "model loaded"),
+                Ok(m) => {
+                    tracing::info!(model = %name, source = %m.source.describe(), backend = ?m.backend(), "model loaded")
+                }
                 Err(e) => tracing::warn!(model = %name, error = %e, "model failed to load"),
             }
         }
@@ -251,9 +324,10 @@ impl AppState {
         self.inner.queue.depth()
     }
 
-    /// Queues the ground truth of a scene off the async runtime, one job at a time.
+    /// Queues the ground truth of a scene off the async runtime, one job at a time (role all;
+    /// in role inference there is no store and nothing to do).
     pub fn queue_ground_truth(&self, id: i64) {
-        let store = self.inner.store.clone();
+        let Some(store) = self.inner.store.clone() else { return };
         let inner = self.inner.clone();
         tokio::spawn(async move {
             let started = std::time::Instant::now();
@@ -271,6 +345,9 @@ impl AppState {
     /// Seeds an empty store with the seed scenes (`open_seeded`), in the background: each
     /// scene shows up as soon as it is made, its ground truth follows.
     pub async fn seed_if_empty(&self) -> Result<bool, AppError> {
+        if self.inner.store.is_none() {
+            return Ok(false);
+        }
         let Some(seed) = self.inner.seed.clone() else { return Ok(false) };
         if self.blocking(|s| Ok(s.scenes()?.len())).await? > 0 {
             return Ok(false);
@@ -298,8 +375,12 @@ impl AppState {
         Ok(true)
     }
 
-    /// Re-queues scenes whose ground truth was pending when the server last stopped.
+    /// Re-queues scenes whose ground truth was pending when the server last stopped (none in
+    /// role inference).
     pub async fn resume_pending(&self) -> Result<usize, AppError> {
+        if self.inner.store.is_none() {
+            return Ok(0);
+        }
         let ids = self.blocking(|s| Ok(s.pending_ground_truth()?)).await?;
         for &id in &ids {
             self.queue_ground_truth(id);
@@ -356,42 +437,58 @@ impl Routes {
 
 /// The route table, written once: every route, grouped by the scope it needs (scopes nest, see
 /// [`auth`]). [`router`] and [`routes`] are both built from it; `GET /metrics` labels requests
-/// by the matched template, and `tests/api/openapi.rs` holds the OpenAPI document to it.
-fn table() -> [Routes; 4] {
+/// by the matched template, and `tests/api/openapi.rs` holds the OpenAPI document to it. Role
+/// inference serves the groups without the annotator, the store and sessions.
+fn table(role: Role) -> Vec<Routes> {
     use auth::Scope::{Admin, Annotate, Infer};
-    [
-        Routes::new(None)
-            .get("/", pages::index)
-            .get("/static/{file}", pages::asset)
-            .get("/healthz", || async { "ok" })
-            .get("/readyz", readyz)
-            .post("/api/session", auth::sign_in)
-            .get("/openapi.json", openapi::serve),
-        Routes::new(Some(Infer))
-            .post("/classify", inference::classify)
-            .post("/multigrasp", inference::multigrasp)
-            .get("/api/models", inference::list_models),
-        Routes::new(Some(Annotate))
-            .get("/api/scenes", scenes::list)
-            .post("/api/scenes", scenes::upload)
-            .get("/api/scenes/{id}", scenes::show)
-            .put("/api/scenes/{id}/status", scenes::set_status)
-            .get("/api/scenes/{id}/labels", labels::get)
-            .put("/api/scenes/{id}/labels", labels::put)
-            .post("/api/scenes/{id}/labels/import", labels::import)
-            .get("/api/scenes/{id}/{file}", scenes::image)
-            .post("/api/scenes/{id}/classify", inference::scene_classify)
-            .post("/api/scenes/{id}/multigrasp", inference::scene_multigrasp),
-        Routes::new(Some(Admin))
-            .delete("/api/scenes/{id}", scenes::delete)
-            .get("/metrics", metrics::render)
-            .post("/api/models/reload", inference::reload_models),
-    ]
+    let mut public = Routes::new(None);
+    if role == Role::All {
+        public = public.get("/", pages::index).get("/static/{file}", pages::asset);
+    }
+    public = public.get("/healthz", || async { "ok" }).get("/readyz", readyz);
+    if role == Role::All {
+        public = public.post("/api/session", auth::sign_in);
+    }
+    public = public
+        .get("/openapi.json", openapi::serve)
+        .get("/v2", oip::server_metadata)
+        .get("/v2/health/live", oip::live)
+        .get("/v2/health/ready", oip::ready);
+    let infer = Routes::new(Some(Infer))
+        .post("/classify", inference::classify)
+        .post("/multigrasp", inference::multigrasp)
+        .get("/api/models", inference::list_models)
+        .get("/v2/models/{name}", oip::model_metadata)
+        .get("/v2/models/{name}/ready", oip::model_ready)
+        .post("/v2/models/{name}/infer", oip::infer);
+    let admin =
+        Routes::new(Some(Admin)).get("/metrics", metrics::render).post("/api/models/reload", inference::reload_models);
+    if role == Role::Inference {
+        return vec![public, infer, admin];
+    }
+    let admin = admin.delete("/api/scenes/{id}", scenes::delete);
+    let annotate = Routes::new(Some(Annotate))
+        .get("/api/scenes", scenes::list)
+        .post("/api/scenes", scenes::upload)
+        .get("/api/scenes/{id}", scenes::show)
+        .put("/api/scenes/{id}/status", scenes::set_status)
+        .get("/api/scenes/{id}/labels", labels::get)
+        .put("/api/scenes/{id}/labels", labels::put)
+        .post("/api/scenes/{id}/labels/import", labels::import)
+        .get("/api/scenes/{id}/{file}", scenes::image)
+        .post("/api/scenes/{id}/classify", inference::scene_classify)
+        .post("/api/scenes/{id}/multigrasp", inference::scene_multigrasp);
+    vec![public, infer, annotate, admin]
 }
 
-/// Every route the router serves, with the scope it needs.
+/// Every route a role-`all` router serves, with the scope it needs.
 pub fn routes() -> Vec<Endpoint> {
-    table()
+    routes_of(Role::All)
+}
+
+/// Every route the router of `role` serves, with the scope it needs.
+pub fn routes_of(role: Role) -> Vec<Endpoint> {
+    table(role)
         .into_iter()
         .flat_map(|r| {
             let scope = r.scope;
@@ -409,7 +506,7 @@ pub fn routes() -> Vec<Endpoint> {
 pub fn router(state: AppState) -> Router {
     let max_body = state.config().max_body;
     let (mut public, mut guarded) = (Router::new(), Router::new());
-    for routes in table() {
+    for routes in table(state.config().role) {
         match routes.scope {
             None => public = public.merge(routes.router),
             Some(need) => guarded = guarded.merge(auth::guard(routes.router, &state, need)),
@@ -425,12 +522,18 @@ pub fn router(state: AppState) -> Router {
         .with_state(state)
 }
 
-/// Ready once the schema is current and the models folder has been loaded; lists each model's
-/// state, so a model that failed to load shows here while the others serve.
+/// Ready once the schema is current (role all) and the models have been loaded; lists each
+/// model's state, so a model that failed to load shows here while the others serve.
 async fn readyz(State(state): State<AppState>) -> impl IntoResponse {
-    let version = match state.blocking(|s| Ok(s.schema_version()?)).await {
-        Ok(v) => v,
-        Err(e) => return e.into_response(),
+    let current = crate::store::MIGRATIONS.len() as i64;
+    let version = if state.inner.store.is_none() {
+        // Role inference keeps no store: nothing to migrate.
+        current
+    } else {
+        match state.blocking(|s| Ok(s.schema_version()?)).await {
+            Ok(v) => v,
+            Err(e) => return e.into_response(),
+        }
     };
     let loaded = state.inner.models_loaded.load(Ordering::Acquire);
     let models: serde_json::Map<String, serde_json::Value> = match state.inner.models.read() {
@@ -443,7 +546,7 @@ async fn readyz(State(state): State<AppState>) -> impl IntoResponse {
             .collect(),
         _ => serde_json::Map::new(),
     };
-    let ready = loaded && version == crate::store::MIGRATIONS.len() as i64;
+    let ready = loaded && version == current;
     let status = if ready { StatusCode::OK } else { StatusCode::SERVICE_UNAVAILABLE };
     let body = json!({"ready": ready, "schema_version": version, "models_loaded": loaded, "models": models});
     (status, axum::Json(body)).into_response()

@@ -72,8 +72,8 @@ fn merge(a: Value, b: Value) -> Value {
     }
 }
 
-/// The document.
-pub fn document() -> Value {
+/// The app API's part of the document.
+fn app_document() -> Value {
     let png = json!({"description": "PNG image", "content": {"image/png": {"schema": {"type": "string", "contentMediaType": "image/png"}}}});
     let text = json!({"description": "text", "content": {"text/plain": {"schema": {"type": "string"}}}});
     let frame =
@@ -155,6 +155,18 @@ pub fn document() -> Value {
                 "Ready": {"type": "object", "required": ["ready", "schema_version", "models_loaded", "models"], "properties": {
                     "ready": {"type": "boolean"}, "schema_version": {"type": "integer"}, "models_loaded": {"type": "boolean"},
                     "models": {"type": "object"}}},
+                "OipError": {"type": "object", "required": ["error"], "properties": {"error": {"type": "string"}},
+                    "description": "the Open Inference Protocol's error body"},
+                "OipTensor": {"type": "object", "required": ["name", "datatype", "shape"], "properties": {
+                    "name": {"type": "string"}, "datatype": {"type": "string"}, "shape": {"type": "array", "items": {"type": "integer"}},
+                    "parameters": {"type": "object"}, "data": {"type": "array"}}},
+                "OipModel": {"type": "object", "required": ["name", "versions", "platform", "inputs", "outputs"], "properties": {
+                    "name": {"type": "string"}, "versions": {"type": "array", "items": {"type": "string"}}, "platform": {"type": "string"},
+                    "inputs": {"type": "array", "items": {"$ref": "#/components/schemas/OipTensor"}},
+                    "outputs": {"type": "array", "items": {"$ref": "#/components/schemas/OipTensor"}}, "parameters": {"type": "object"}}},
+                "OipInferResponse": {"type": "object", "required": ["model_name", "outputs"], "properties": {
+                    "model_name": {"type": "string"}, "model_version": {"type": "string"}, "id": {"type": "string"}, "parameters": {"type": "object"},
+                    "outputs": {"type": "array", "items": {"$ref": "#/components/schemas/OipTensor"}}}},
                 "Session": {"type": "object", "required": ["scope", "open"], "properties": {"name": {"type": ["string", "null"]},
                     "scope": {"enum": ["infer", "annotate", "admin"]}, "csrf": {"type": ["string", "null"]}, "open": {"type": "boolean"}}}
             }
@@ -198,6 +210,54 @@ pub fn document() -> Value {
                 merge(mg_query, multipart_request(&mg_fields, &["depth"])))}
         }
     })
+}
+
+/// The Open Inference Protocol's paths (a separate value: one `json!` for the whole document
+/// would pass the macro's recursion limit).
+fn oip_paths() -> Value {
+    let infer_ok = json!({"description": "outputs", "content": {
+        "application/json": {"schema": {"$ref": "#/components/schemas/OipInferResponse"}},
+        "application/octet-stream": {"schema": {"type": "string", "description": "JSON header (Inference-Header-Content-Length bytes), then the binary outputs"}}}});
+    let inputs = json!({"type": "object", "required": ["inputs"], "properties": {"inputs": {"type": "array", "items": {"$ref": "#/components/schemas/OipTensor"}}}});
+    let infer_body = json!({"requestBody": {"required": true, "content": {
+        "application/json": {"schema": inputs}, "application/octet-stream": {"schema": {"type": "string"}}}}});
+    let object = |required: &str| json!({"description": "ok", "content": {"application/json": {"schema": {"type": "object", "required": [required]}}}});
+    let ready = json!({"responses": {"503": {"description": "not ready", "content": {"application/json": {"schema": {"type": "object", "required": ["ready"]}}}}}});
+    let model_ready = json!({"description": "ready", "content": {"application/json": {"schema": {"type": "object", "required": ["name", "ready"]}}}});
+    json!({
+        "/v2": {"get": op("Open Inference Protocol v2: server metadata", "200", object("extensions"), &[], json!({}))},
+        "/v2/health/live": {"get": op("OIP v2: alive", "200", object("live"), &[], json!({}))},
+        "/v2/health/ready": {"get": op("OIP v2: ready (models loaded)", "200", object("ready"), &[], ready)},
+        "/v2/models/{name}": {"get": oip_op("OIP v2: a model's inputs and outputs", json_body("OipModel"), &["401", "403", "404", "503"], name_param())},
+        "/v2/models/{name}/ready": {"get": oip_op("OIP v2: whether a model serves", model_ready, &["401", "403", "404", "503"], name_param())},
+        "/v2/models/{name}/infer": {"post": oip_op(
+            "OIP v2: inference (JSON tensors, or the binary tensor data extension with Inference-Header-Content-Length)",
+            infer_ok, &["400", "401", "403", "404", "413", "502", "503"], merge(name_param(), infer_body))},
+    })
+}
+
+/// An Open Inference Protocol operation: its errors are `{"error"}` bodies, except the access
+/// checks' problem+json (401, 403).
+fn oip_op(summary: &str, ok: Value, errors: &[&str], extra: Value) -> Value {
+    let (problems, oip): (Vec<&str>, Vec<&str>) = errors.iter().copied().partition(|s| ["401", "403"].contains(s));
+    let mut o = op(summary, "200", ok, &problems, extra);
+    for s in oip {
+        o["responses"][s] = json!({"description": "error", "content": {"application/json": {"schema": {"$ref": "#/components/schemas/OipError"}}}});
+    }
+    o
+}
+
+fn name_param() -> Value {
+    json!({"parameters": [{"name": "name", "in": "path", "required": true, "schema": {"type": "string"}}]})
+}
+
+/// The document: the app API and the Open Inference Protocol.
+pub fn document() -> Value {
+    let mut doc = app_document();
+    if let (Some(paths), Value::Object(more)) = (doc["paths"].as_object_mut(), oip_paths()) {
+        paths.extend(more);
+    }
+    doc
 }
 
 /// `GET /openapi.json`.

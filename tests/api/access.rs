@@ -46,7 +46,7 @@ async fn each_scope_reaches_its_routes_and_no_further() {
     assert_eq!(r.status, StatusCode::CREATED, "{}", String::from_utf8_lossy(&r.body));
     let id = r.json()["id"].as_i64().unwrap();
     // Open to all: health, readiness, the page.
-    for uri in ["/healthz", "/readyz", "/", "/static/annotator.js"] {
+    for uri in ["/healthz", "/readyz", "/", "/static/annotator.js", "/v2", "/v2/health/live", "/v2/health/ready"] {
         assert_eq!(call(&server, "GET", uri, None, &[]).await.status, StatusCode::OK, "{uri}");
     }
     // No or a wrong credential: 401 problem+json with a Bearer challenge.
@@ -63,6 +63,7 @@ async fn each_scope_reaches_its_routes_and_no_further() {
     // (method, uri, lowest scope that may)
     let rules = [
         ("GET", "/api/models", Scope::Infer),
+        ("GET", "/v2/models/multigrasp", Scope::Infer),
         ("GET", "/api/scenes", Scope::Annotate),
         ("GET", scene.as_str(), Scope::Annotate),
         ("PUT", status.as_str(), Scope::Annotate),

@@ -74,7 +74,7 @@ async fn a_broken_model_is_reported_and_the_others_serve() {
     std::fs::write(models.path().join("grasp-ir-depth.onnx"), b"truncated").unwrap();
     std::fs::copy(shipped_dir.join("grasp-ir-depth.json"), models.path().join("grasp-ir-depth.json")).unwrap();
     let dir = models.path().to_path_buf();
-    let server = loaded(move |c| c.models = dir).await;
+    let server = loaded(move |c| c.models = Some(dir)).await;
     let ready = server.get("/readyz").await.json();
     assert!(ready["models"]["grasp-ir-depth"]["error"].as_str().is_some_and(|e| !e.is_empty()), "{ready}");
     assert_eq!(ready["models"]["grasp-depth"], "loaded");

@@ -158,6 +158,27 @@ async fn live_responses_match_the_openapi_document() {
         &server.raw("DELETE", &format!("/api/scenes/{id}"), "application/json", vec![]).await,
     );
 
+    // The Open Inference Protocol's routes.
+    for path in ["/v2", "/v2/health/live", "/v2/health/ready"] {
+        conforms(&doc, "get", path, &server.get(path).await);
+    }
+    for name in ["grasp-depth", "multigrasp", "nope"] {
+        conforms(&doc, "get", "/v2/models/{name}", &server.get(&format!("/v2/models/{name}")).await);
+        conforms(&doc, "get", "/v2/models/{name}/ready", &server.get(&format!("/v2/models/{name}/ready")).await);
+    }
+    let infer = json!({"inputs": [
+        {"name": "patches", "datatype": "FP32", "shape": [1, 1, 224, 224], "data": vec![0.0; 224 * 224]},
+        {"name": "poses", "datatype": "FP32", "shape": [1, 1, 3], "data": [100.0, 100.0, 0.5]},
+    ]});
+    conforms(
+        &doc,
+        "post",
+        "/v2/models/{name}/infer",
+        &server.json("POST", "/v2/models/grasp-depth/infer", &infer).await,
+    );
+    let bad = json!({"inputs": [{"name": "patches", "datatype": "FP32", "shape": [1], "data": [0.0]}]});
+    conforms(&doc, "post", "/v2/models/{name}/infer", &server.json("POST", "/v2/models/grasp-depth/infer", &bad).await);
+
     // The validator itself catches a wrong body.
     let wrong = json!({"model": "m", "scores": [{"x": 1}]});
     assert!(check(&doc, &json!({"$ref": "#/components/schemas/Scores"}), &wrong, "body").is_err());
