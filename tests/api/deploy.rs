@@ -386,7 +386,7 @@ async fn a_remote_backend_gives_the_local_grasps_and_503_or_502_when_it_fails() 
     // The backend is a second process, as deployed (in one process, its inference and the
     // client's blocked network calls would share one rayon pool).
     let dir = tempfile::tempdir().unwrap();
-    let (mut backend, addr, _) = spawn_inference(dir.path());
+    let (backend, addr, _) = spawn_inference(dir.path());
     let local = loaded(|_| {}).await;
     let remote = with_backend(format!("http://{addr}")).await;
     let list = remote.get("/api/models").await.json();
@@ -408,8 +408,7 @@ async fn a_remote_backend_gives_the_local_grasps_and_503_or_502_when_it_fails() 
     assert_eq!(t_got["grasps"], t_want["grasps"]);
 
     // The backend goes down: 503 problem+json, at once (connection refused), never a panic.
-    backend.kill().unwrap();
-    backend.wait().unwrap();
+    drop(backend);
     let started = Instant::now();
     let p = remote.raw("POST", "/multigrasp", &ct, body.clone()).await.problem(503);
     assert!(p["detail"].as_str().unwrap().contains("unavailable"), "{p}");
@@ -439,18 +438,30 @@ fn grasplab_in(dir: &Path) -> Command {
     c
 }
 
+/// A child process, killed and reaped when dropped (also when a test fails).
+struct Running(std::process::Child);
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 /// `grasplab serve --role inference` on a free loopback port, run in `dir`, once ready: the
 /// process, its address and how long it took from the start to ready.
-fn spawn_inference(dir: &Path) -> (std::process::Child, String, Duration) {
+fn spawn_inference(dir: &Path) -> (Running, String, Duration) {
     let started = Instant::now();
-    let mut child = grasplab_in(dir)
-        .args(["serve", "--role", "inference", "--bind", "127.0.0.1:0"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = Running(
+        grasplab_in(dir)
+            .args(["serve", "--role", "inference", "--bind", "127.0.0.1:0"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
     let mut line = String::new();
-    let mut stdout = std::io::BufReader::new(child.stdout.take().unwrap());
+    let mut stdout = std::io::BufReader::new(child.0.stdout.take().unwrap());
     std::io::BufRead::read_line(&mut stdout, &mut line).unwrap();
     let addr = line.trim().trim_start_matches("grasplab serving http://").to_string();
     loop {
@@ -508,18 +519,23 @@ fn the_binary_works_from_any_folder() {
         }
     }
 
+    // A backend URL this client cannot call fails the start, in one line.
+    let out = grasplab_in(dir.path()).args(["serve", "--role", "inference", "--backend", "ftp://x"]).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.trim().lines().count() == 1 && err.contains("--backend"), "{err}");
+
     // serve --role inference from the empty folder: ready with the compiled-in models, no data
     // folder made. The time to ready and the memory at rest are printed (test build).
-    let (mut child, addr, ready) = spawn_inference(dir.path());
+    let (child, addr, ready) = spawn_inference(dir.path());
     std::thread::sleep(Duration::from_millis(500));
-    let status = std::fs::read_to_string(format!("/proc/{}/status", child.id())).unwrap_or_default();
+    let status = std::fs::read_to_string(format!("/proc/{}/status", child.0.id())).unwrap_or_default();
     let rss = status.lines().find(|l| l.starts_with("VmRSS")).unwrap_or("VmRSS: ?").to_string();
     eprintln!("serve --role inference: ready after {} ms; at rest {rss}", ready.as_millis());
     let (code, body) = http_get(&addr, "/api/models").unwrap();
     assert_eq!(code, 200);
     assert!(body.contains("\"source\":\"embedded\""), "{body}");
     assert_eq!(http_get(&addr, "/api/scenes").unwrap().0, 404);
-    child.kill().unwrap();
-    child.wait().unwrap();
+    drop(child);
     assert!(!dir.path().join("grasplab-data").exists(), "role inference made a data folder");
 }
