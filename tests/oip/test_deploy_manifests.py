@@ -3,8 +3,12 @@ YAML of the expected kinds, the probes and the Prometheus scrape hit routes gras
 the role each runs, and the ports agree."""
 
 import pathlib
+import urllib.error
+import urllib.request
 
 import yaml
+
+from conftest import Served
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 DEPLOY = ROOT / "deploy"
@@ -76,3 +80,24 @@ def test_prometheus_scrapes_metrics_of_both_roles():
     mounts = {m["mountPath"] for m in container(prometheus)["volumeMounts"]}
     token = next(iter(jobs.values()))["authorization"]["credentials_file"]
     assert str(pathlib.Path(token).parent) in mounts
+
+
+def test_the_token_secret_is_read_by_grasplab_and_lets_prometheus_scrape(tmp_path):
+    secret = by_kind("Secret")["grasplab-tokens"]["stringData"]
+    tokens = tmp_path / "tokens.toml"
+    tokens.write_text(secret["tokens.toml"])
+    served = Served(["--role", "inference", "--tokens", str(tokens)], cwd=tmp_path)
+    try:
+        def metrics(token):
+            req = urllib.request.Request(served.url + "/metrics", headers={"Authorization": f"Bearer {token}"})
+            try:
+                with urllib.request.urlopen(req) as r:
+                    return r.status, r.read().decode()
+            except urllib.error.HTTPError as e:
+                return e.code, ""
+        status, text = metrics(secret["prometheus-token"])
+        assert status == 200 and "grasplab_models_loaded 2" in text
+        cell = next(line.split('"')[1] for line in secret["tokens.toml"].splitlines() if "CHANGE-ME-cell" in line)
+        assert metrics(cell)[0] == 403
+    finally:
+        served.stop()
