@@ -15,7 +15,8 @@
 //! - [`ground_truth`]: the exact ground-truth processor and "graspable near" (SPEC §3).
 //! - [`exact`]: exact-geometry pose classes on a noise-free depth: training labels, evaluation poses.
 //! - [`patch`], [`poses`]: patch size, margins, cropper, the one crop-and-resize; pose grids (SPEC §5).
-//! - [`synth`]: synthetic bin scenes with their noise-free depth and exact labels.
+//! - [`synth`]: synthetic bin scenes of many world families (cameras, bins, parts, sensors), with
+//!   their noise-free depth and exact labels.
 //! - [`store`]: SQLite: migrations, scenes, images (decoded here, once), versioned labels.
 //! - [`ingest`], [`import`]: turning uploads and folders into stored scenes; their ground truth.
 //! - [`demo`]: the synthetic scenes a new server is seeded with.
@@ -25,7 +26,8 @@
 //! - [`dataset`]: the training-data export (SPEC §5).
 //! - [`evaluate`]: the thesis's tables and multigrasp's quality (SPEC §7, §9).
 //! - [`progress`]: the progress bar long commands draw on stderr.
-//! - [`web`]: router, state, auth, metrics, problem+json, the annotator page.
+//! - [`web`]: router, state, auth, metrics, problem+json, the annotator page, the Open Inference
+//!   Protocol v2 (`web::oip`) and the remote network backend (`web::backend`).
 //! - `cli` (in the binary's crate root, `src/cli/`): argument parsing and wiring, one file per
 //!   command group.
 //!
