@@ -51,6 +51,20 @@ def test_two_steps_export_and_tract_agree(tmp_path):
     torch_scores = reference_scores(out.with_suffix(".onnx"), patches, poses)
     assert np.max(np.abs(torch_scores - tract)) < 1e-4
 
+    # A run killed after a periodic checkpoint resumes from it: weights, Adam state, the log so far.
+    small = ["--data", str(tmp_path / "ds"), "--channels", "depth", "--batch", "16", "--val-every", "10",
+             "--val-poses", "64"]
+    ck = tmp_path / "model" / "ck"
+    train.main(small + ["--out", str(ck), "--steps", "3", "--checkpoint-every", "2"])
+    ckpt = ck.with_suffix(".ckpt.pt")
+    steps = lambda log: [json.loads(line)["step"] for line in log.read_text().splitlines()]
+    assert steps(ckpt.with_suffix(".log.jsonl")) == [1, 2] and ckpt.with_suffix(".opt.pt").exists()
+    resumed = tmp_path / "model" / "resumed"
+    train.main(small + ["--out", str(resumed), "--steps", "2", "--resume", str(ckpt)])
+    assert steps(resumed.with_suffix(".log.jsonl")) == [1, 2, 3, 4]
+    card = json.loads(resumed.with_suffix(".json").read_text())
+    assert "Adam state restored" in card["training"]["resumed"] and card["depth_normalisation"] == "relative-40mm"
+
 
 def reference_scores(onnx_path, patches, poses):
     """PyTorch's scores for the exported model, from the weights saved beside the ONNX."""
