@@ -6,13 +6,12 @@ use std::time::Instant;
 
 use clap::Args;
 use grasplab::dataset::{self, LabelRule, Options, Selection};
-use grasplab::patch::DepthNorm;
 use grasplab::evaluate::{self, Detector};
 use grasplab::exact::Tolerance;
 use grasplab::gripper::Gripper;
 use grasplab::imaging::{self, Limits};
 use grasplab::multigrasp::{self, HolePolicy, Method, Ranking};
-use grasplab::patch::Shot;
+use grasplab::patch::{DepthNorm, Shot};
 use grasplab::progress::Progress;
 
 use super::args::{CameraArgs, DataArgs, ModelsArgs};
