@@ -283,26 +283,42 @@ fn place_part(
         if !on_floor(bin, &boxes) {
             continue;
         }
-        let rest = resting_height(&boxes, placed);
-        // Standing parts only stand on the floor; on the pile they topple flat.
-        let (mut boxes, rest) = if rest > 0.0 && matches!(spec.posture, Posture::Side | Posture::End) {
-            let flat = place_boxes(bin, Posture::Flat, spec.dims, at, part);
-            let rest = resting_height(&flat, placed);
-            (flat, rest)
-        } else {
-            (boxes, rest)
-        };
-        let top = boxes.iter().map(|b| b.h1).fold(0.0, f64::max);
-        if rest + top > bin.rim_height - 0.015 {
-            continue;
+        let stands = matches!(spec.posture, Posture::Side | Posture::End);
+        let toppled = || place_boxes(bin, Posture::Flat, spec.dims, at, part);
+        if let Some(boxes) = settle(boxes, stands, toppled, placed, bin.rim_height - 0.015) {
+            return Some(boxes);
         }
-        for b in &mut boxes {
-            b.h0 += rest;
-            b.h1 += rest;
-        }
-        return Some(boxes);
     }
     None
+}
+
+/// Settles a part's `boxes`, dropped at one place, on the highest of the `placed` boxes under
+/// it; a part that `stands` only stands on the floor, and on anything else lies as `toppled()`.
+/// Returns the boxes lifted to rest there, or `None` if they would reach above `cap`.
+pub(super) fn settle(
+    boxes: Vec<Cuboid>,
+    stands: bool,
+    toppled: impl FnOnce() -> Vec<Cuboid>,
+    placed: &[Cuboid],
+    cap: f64,
+) -> Option<Vec<Cuboid>> {
+    let rest = resting_height(&boxes, placed);
+    let (mut boxes, rest) = if rest > 0.0 && stands {
+        let flat = toppled();
+        let rest = resting_height(&flat, placed);
+        (flat, rest)
+    } else {
+        (boxes, rest)
+    };
+    let top = boxes.iter().map(|b| b.h1).fold(0.0, f64::max);
+    if rest + top > cap {
+        return None;
+    }
+    for b in &mut boxes {
+        b.h0 += rest;
+        b.h1 += rest;
+    }
+    Some(boxes)
 }
 
 /// A part's centre in the bin frame: near a pile, or anywhere on the floor.

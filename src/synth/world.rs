@@ -10,8 +10,8 @@ use std::f64::consts::PI;
 use super::SynthParams;
 use super::camera::Camera;
 use super::layout::{
-    Layout, Material, Piles, Placement, ToteLook, jitter_rgb, on_floor, painted, place_pieces, resting_height,
-    sample_family, sample_piles, sample_position, steel,
+    Layout, Material, Piles, Placement, ToteLook, jitter_rgb, on_floor, painted, place_pieces, sample_family,
+    sample_piles, sample_position, settle, steel,
 };
 use super::parts::{Cuboid, LinkDims, Posture, Shape, part_boxes};
 use super::stereo::Stereo;
@@ -415,23 +415,10 @@ fn place(
         if !on_floor(bin, &boxes) {
             continue;
         }
-        let rest = resting_height(&boxes, placed);
-        let (mut boxes, rest) = if rest > 0.0 && proto.stands() {
-            let flat = place_pieces(bin, &proto.toppled().pieces(), at, part);
-            let rest = resting_height(&flat, placed);
-            (flat, rest)
-        } else {
-            (boxes, rest)
-        };
-        let top = boxes.iter().map(|b| b.h1).fold(0.0, f64::max);
-        if rest + top > cap {
-            continue;
+        let toppled = || place_pieces(bin, &proto.toppled().pieces(), at, part);
+        if let Some(boxes) = settle(boxes, proto.stands(), toppled, placed, cap) {
+            return Some(boxes);
         }
-        for b in &mut boxes {
-            b.h0 += rest;
-            b.h1 += rest;
-        }
-        return Some(boxes);
     }
     None
 }
