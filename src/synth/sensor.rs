@@ -69,20 +69,35 @@ pub(super) fn sensor_depth(r: &Raster, p: &SynthParams, rng: &mut Xoshiro256) ->
         let rot = rng.range(0.0, PI);
         let blob_seed = rng.next_u64();
         let reach = ra.max(rb).ceil() as i64 + 2;
-        for dy in -reach..=reach {
-            for dx in -reach..=reach {
-                let (x, y) = (cx as i64 + dx, cy as i64 + dy);
-                if x < 0 || y < 0 || x >= w as i64 || y >= h as i64 {
-                    continue;
-                }
-                let (fx, fy) = (dx as f64, dy as f64);
-                let (u, v) = (fx * rot.cos() + fy * rot.sin(), -fx * rot.sin() + fy * rot.cos());
-                let d = (u / ra).powi(2) + (v / rb).powi(2);
-                if d < 0.7 + 0.6 * value_noise(blob_seed, x as f64 / 2.0, y as f64 / 2.0) {
-                    units[y as usize * w + x as usize] = 0;
-                }
+        clear_ellipse(&mut units, w, (cx, cy), (ra, rb, rot), reach, |x, y, d| {
+            d < 0.7 + 0.6 * value_noise(blob_seed, x as f64 / 2.0, y as f64 / 2.0)
+        });
+    }
+    (units, shadow)
+}
+
+/// Sets to 0 (no reading) the pixels of `units` (rows of `w`) within `reach` px of `centre` whose
+/// squared elliptical distance `d` (semi-axes `ra`, `rb`, turned by `rot`) passes `inside(x, y, d)`.
+pub(super) fn clear_ellipse(
+    units: &mut [u16],
+    w: usize,
+    (cx, cy): (f64, f64),
+    (ra, rb, rot): (f64, f64, f64),
+    reach: i64,
+    inside: impl Fn(i64, i64, f64) -> bool,
+) {
+    let h = units.len() / w.max(1);
+    for dy in -reach..=reach {
+        for dx in -reach..=reach {
+            let (x, y) = (cx as i64 + dx, cy as i64 + dy);
+            if x < 0 || y < 0 || x >= w as i64 || y >= h as i64 {
+                continue;
+            }
+            let (fx, fy) = (dx as f64, dy as f64);
+            let (u, v) = (fx * rot.cos() + fy * rot.sin(), -fx * rot.sin() + fy * rot.cos());
+            if inside(x, y, (u / ra).powi(2) + (v / rb).powi(2)) {
+                units[y as usize * w + x as usize] = 0;
             }
         }
     }
-    (units, shadow)
 }

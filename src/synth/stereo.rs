@@ -14,6 +14,7 @@ use super::camera::Camera;
 use super::geom::dot3;
 use super::noise::value_noise;
 use super::raster::{Raster, to_units};
+use super::sensor::clear_ellipse;
 use crate::imaging::IrImage;
 use crate::rng::Xoshiro256;
 
@@ -105,19 +106,7 @@ impl Stereo {
             let (cx, cy) = (rng.range(0.0, w as f64), rng.range(0.0, h as f64));
             let (ra, rb, rot) = (rng.range(1.0, 7.0), rng.range(1.0, 5.0), rng.range(0.0, PI));
             let reach = ra.max(rb).ceil() as i64 + 1;
-            for dy in -reach..=reach {
-                for dx in -reach..=reach {
-                    let (x, y) = (cx as i64 + dx, cy as i64 + dy);
-                    if x < 0 || y < 0 || x >= w as i64 || y >= h as i64 {
-                        continue;
-                    }
-                    let (fx, fy) = (dx as f64, dy as f64);
-                    let (u, v) = (fx * rot.cos() + fy * rot.sin(), -fx * rot.sin() + fy * rot.cos());
-                    if (u / ra).powi(2) + (v / rb).powi(2) < 1.0 {
-                        units[y as usize * w + x as usize] = 0;
-                    }
-                }
-            }
+            clear_ellipse(&mut units, w, (cx, cy), (ra, rb, rot), reach, |_, _, d| d < 1.0);
         }
         (units, shadow)
     }
