@@ -34,6 +34,15 @@
 //! kinds of patch never disagree); any other pose is positive iff the exact ground truth is
 //! positive within 2 px and 10° of it.
 //!
+//! **Centred patches** (`centred > 0`, [`LabelRule::Exact`] only): `/classify` and the default
+//! multigrasp method score a pose on a patch sized and centred on it, so a pose at the patch
+//! centre is what the served network is asked about — yet label and background patches hold
+//! their poses all over the patch (about 3 % within 20 patch pixels of the centre). Each scene
+//! therefore also gets that many patches (`patch_class` 3) cut exactly as `/classify` cuts them
+//! around poses drawn as the classifier's balanced accuracy draws them (SPEC §9), with further
+//! poses at the centre and near it at uniform angles ([`centred_samples`]). They go to both
+//! splits, so validation also measures the served question.
+//!
 //! **Selection** ([`Selection`]): the split is drawn over every labelled scene first, then scenes
 //! outside the selected folders are dropped, so a scene is held out or not whatever the
 //! selection (a leave-one-family-out model and the full model share their validation scenes).
@@ -49,7 +58,7 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 use serde_json::json;
 
-use crate::exact::{ExactError, ExactLabels, Tolerance};
+use crate::exact::{ExactError, ExactLabels, HARD_WITHIN_PX, Tolerance};
 use crate::geometry::GraspPose;
 use crate::gripper::Gripper;
 use crate::ground_truth::{self, GRASPABLE_WITHIN_DEG, GRASPABLE_WITHIN_PX, graspable_near};
@@ -77,6 +86,9 @@ pub struct Options {
     pub gripper: Gripper,
     /// Background patches per scene with a noise-free depth (module docs; 0 = none).
     pub background: usize,
+    /// Centred patches per scene with a noise-free depth under [`LabelRule::Exact`] (module
+    /// docs; 0 = none).
+    pub centred: usize,
     /// How poses of scenes with a noise-free depth are classed.
     pub rule: LabelRule,
     /// The tolerance of [`LabelRule::Exact`].
@@ -90,6 +102,14 @@ pub struct Options {
 
 /// Background patches per scene with a noise-free depth unless told otherwise.
 pub const DEFAULT_BACKGROUND: usize = 40;
+
+/// Centred patches per scene with a noise-free depth unless told otherwise.
+pub const DEFAULT_CENTRED: usize = 120;
+
+/// A centred patch's further poses at its centre (uniform angles)...
+const CENTRED_AT_CENTRE: usize = 23;
+/// ...and within [`HARD_WITHIN_PX`] of it.
+const CENTRED_NEAR: usize = 8;
 
 /// How the poses of a scene with a noise-free depth are classed (module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
@@ -152,6 +172,21 @@ pub enum PoseKind {
     Positive = 2,
     /// A hard negative beside such a positive.
     Hard = 3,
+    /// A centred patch's further pose: at its centre, or within [`HARD_WITHIN_PX`] of it, at a
+    /// uniform angle.
+    Centre = 4,
+}
+
+/// Where a patch of the export comes from (`patch_class.npy`: a label patch is 0 or 1 by the
+/// label's class, the others 2 and 3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Origin {
+    /// Around a label (SPEC §5).
+    Label,
+    /// Centred anywhere in the image (`patch_class` 2).
+    Background,
+    /// Sized and centred on one pose as `/classify` cuts it (`patch_class` 3).
+    Centred,
 }
 
 impl Default for Options {
@@ -164,6 +199,7 @@ impl Default for Options {
             max_poses: 128,
             gripper: Gripper::default(),
             background: DEFAULT_BACKGROUND,
+            centred: DEFAULT_CENTRED,
             rule: LabelRule::default(),
             tolerance: Tolerance::default(),
             selection: Selection::default(),
@@ -229,8 +265,9 @@ pub struct Sample {
     pub scene: i64,
     /// Whether the label is positive.
     pub positive: bool,
-    /// A background patch (no label; poses classed by exact ground truth).
-    pub background: bool,
+    /// Where the patch comes from (a label's patch, or no label and poses classed by exact
+    /// ground truth).
+    pub origin: Origin,
     /// The label in patch coordinates.
     pub label: crate::geometry::RotatedRect,
     /// Where the patch was cut from the image.
@@ -275,7 +312,7 @@ pub fn label_samples(
             let poses: Vec<_> =
                 all.iter().map(|(p, c)| (p.x as f32, p.y as f32, p.theta as f32, u8::from(*c))).collect();
             let kinds = vec![PoseKind::Grid as u8; poses.len()];
-            Sample { scene, positive, background: false, label: rect, crop, pixels, poses, kinds }
+            Sample { scene, positive, origin: Origin::Label, label: rect, crop, pixels, poses, kinds }
         })
         .collect()
 }
@@ -354,6 +391,67 @@ pub fn exact_background_samples(
     out
 }
 
+/// `opts.centred` patches of one scene under [`LabelRule::Exact`] (module docs), each sized and
+/// centred on one pose as `/classify` cuts it (SPEC §9): the poses are those of the classifier's
+/// balanced accuracy (`ExactLabels::balanced_poses`: half SPEC §3 positives, half negatives, half
+/// of those within 6 px of a graspable pixel), drawn on this scene. Each patch holds its pose,
+/// [`CENTRED_AT_CENTRE`] more at its centre and [`CENTRED_NEAR`] within 6 px of it, at uniform
+/// angles, all classed by exact geometry. A pose on a hole of the depth gets no patch.
+pub fn centred_samples(
+    images: &SceneImages,
+    exact: &ExactLabels,
+    fx: f64,
+    scene: i64,
+    opts: &Options,
+    rng: &mut Rng,
+) -> Vec<Sample> {
+    let (w, h) = (images.depth.width, images.depth.height);
+    let last = (INPUT_SIZE - 1) as f64;
+    let half = opts.centred / 2;
+    let drawn = exact.balanced_poses(half, opts.centred - half, rng);
+    let mut out = Vec::with_capacity(drawn.len());
+    for d in drawn {
+        let p = d.pose;
+        let Some(z) = patch::center_depth(&images.depth, p.x, p.y) else { continue };
+        let crop = patch::Crop::inside(p.x, p.y, patch::patch_side(fx, opts.gripper.stroke, z), w, h);
+        let mut s = Sample {
+            scene,
+            positive: false,
+            origin: Origin::Centred,
+            label: crate::geometry::RotatedRect { points: [[0.0; 2]; 4] },
+            crop,
+            pixels: patch_pixels(images, &crop, opts.depth_norm),
+            poses: Vec::with_capacity(1 + CENTRED_AT_CENTRE + CENTRED_NEAR),
+            kinds: Vec::with_capacity(1 + CENTRED_AT_CENTRE + CENTRED_NEAR),
+        };
+        let first = if d.positive {
+            PoseKind::Positive
+        } else if d.hard {
+            PoseKind::Hard
+        } else {
+            PoseKind::Uniform
+        };
+        let mut push = |q: GraspPose, kind: PoseKind| {
+            let (u, v) = crop.to_patch(q.x, q.y);
+            if (0.0..=last).contains(&u) && (0.0..=last).contains(&v) {
+                s.poses.push((u as f32, v as f32, q.theta as f32, u8::from(exact.positive(q.x, q.y, q.theta))));
+                s.kinds.push(kind as u8);
+            }
+        };
+        push(p, first);
+        for _ in 0..CENTRED_AT_CENTRE {
+            push(GraspPose::new(p.x, p.y, rng.range(0.0, std::f64::consts::PI)), PoseKind::Centre);
+        }
+        for _ in 0..CENTRED_NEAR {
+            let (r, a) = (HARD_WITHIN_PX * rng.unit().sqrt(), rng.range(0.0, 2.0 * std::f64::consts::PI));
+            let theta = rng.range(0.0, std::f64::consts::PI);
+            push(GraspPose::new(p.x + r * a.cos(), p.y + r * a.sin(), theta), PoseKind::Centre);
+        }
+        out.push(s);
+    }
+    out
+}
+
 /// Background patches with the poses `poses` draws for each crop (all [`PoseKind::Uniform`]).
 fn background_patches(
     images: &SceneImages,
@@ -378,7 +476,7 @@ fn background_patches(
         let poses = poses(&crop, rng);
         let kinds = vec![PoseKind::Uniform as u8; poses.len()];
         let label = crate::geometry::RotatedRect { points: [[0.0; 2]; 4] };
-        out.push(Sample { scene, positive: false, background: true, label, crop, pixels, poses, kinds });
+        out.push(Sample { scene, positive: false, origin: Origin::Background, label, crop, pixels, poses, kinds });
     }
     out
 }
@@ -491,7 +589,11 @@ impl SplitWriter {
         let row = self.patch_count as i64;
         self.patch_count += 1;
         self.scene.push(s.scene);
-        self.class.push(if s.background { 2 } else { u8::from(s.positive) });
+        self.class.push(match s.origin {
+            Origin::Label => u8::from(s.positive),
+            Origin::Background => 2,
+            Origin::Centred => 3,
+        });
         self.label.extend(s.label.points.iter().flat_map(|p| [p[0] as f32, p[1] as f32]));
         for &(x, y, t, c) in &s.poses {
             self.poses.extend([x, y, t]);
@@ -601,6 +703,12 @@ fn scene_samples(
             if opts.background > 0 {
                 samples.extend(exact_background_samples(&images, &exact, scene.fx, scene.id, opts, &mut bg_rng));
             }
+            // Its own stream too, so the other patches stay those of an export without them.
+            if opts.centred > 0 {
+                let mut centred_rng =
+                    Rng::new(opts.seed ^ (scene.id as u64).wrapping_mul(0xA24B_AED4_963E_E407) ^ 0xCE47);
+                samples.extend(centred_samples(&images, &exact, scene.fx, scene.id, opts, &mut centred_rng));
+            }
         }
     }
     Ok(samples)
@@ -667,10 +775,13 @@ pub fn export(
         "label_rule": opts.rule,
         "tolerance": opts.tolerance,
         "pose_rule": pose_rule,
-        "pose_kinds": {"0": "label grid", "1": "uniform over the patch", "2": "SPEC §3 positive inside the patch", "3": "hard negative beside a positive (within 6 px, 30 degrees)"},
+        "pose_kinds": {"0": "label grid", "1": "uniform over the patch", "2": "SPEC §3 positive inside the patch", "3": "hard negative beside a positive (within 6 px, 30 degrees)", "4": "centred patch: at or within 6 px of its centre, uniform angle"},
+        "patch_classes": {"0": "negative label", "1": "positive label", "2": "background", "3": "centred on one pose as /classify cuts it"},
         "exact_pose_mix": "exact rule: half the patch's own poses (label grid or uniform), then SPEC §3 positives and hard negatives in turn",
         "max_poses_per_patch": opts.max_poses,
         "background_per_scene": opts.background,
+        "centred_per_scene": if opts.rule == LabelRule::Exact { opts.centred } else { 0 },
+        "centred_rule": "patch_class 3 (both splits, exact rule only): sized and centred on a pose drawn as the classifier's balanced accuracy draws them (half SPEC §3 positives, half negatives, half of those within 6 px of a graspable pixel); the first pose of the patch is that pose (pose_kind 2, 3 or 1), then 23 more at its centre and 8 within 6 px at uniform angles (pose_kind 4)",
         "background_rule": background_rule,
         "selection": opts.selection,
         "patches_per_label": {"positive": opts.per_positive, "negative": opts.per_negative},
@@ -721,7 +832,7 @@ mod tests {
             background_samples(&images, &scene.clean_depth, &scene.labels, scene.fx, 1, &opts, &mut Rng::new(1));
         assert_eq!(samples.len(), 5);
         for s in &samples {
-            assert!(s.background && !s.positive);
+            assert!(s.origin == Origin::Background && !s.positive);
             assert_eq!(s.pixels.len(), 2 * INPUT_SIZE * INPUT_SIZE);
             assert_eq!(s.poses.len(), 40);
             let last = (INPUT_SIZE - 1) as f32;
@@ -773,6 +884,47 @@ mod tests {
         }
         assert!(seen.iter().all(|&n| n > 0), "every kind drawn: {seen:?}");
         assert!(pos * 5 > pos + neg && neg * 5 > pos + neg, "{pos} positive, {neg} negative poses");
+    }
+
+    #[test]
+    fn centred_patches_are_cut_as_classify_cuts_them_around_balanced_poses() {
+        use patch::Channel;
+        let params = crate::synth::SynthParams { width: 320, height: 240, ..Default::default() };
+        let scene = crate::synth::render(4, &params);
+        let gt = crate::ground_truth::Params { fx: scene.fx, ..Default::default() };
+        let exact = ExactLabels::new(&scene.clean_depth, &gt, Tolerance::default()).unwrap();
+        let images = SceneImages { depth: scene.depth.clone(), ir: Some(scene.ir.clone()) };
+        let opts = Options { centred: 20, ..Default::default() };
+        let samples = centred_samples(&images, &exact, scene.fx, 1, &opts, &mut Rng::new(3));
+        assert!(samples.len() >= 16, "{} of 20 poses got a patch", samples.len());
+        let shot = patch::Shot { depth: &images.depth, ir: images.ir.as_ref(), fx: scene.fx, gripper: opts.gripper };
+        let (mut first_positive, mut at_centre) = (0, [0usize; 2]);
+        for s in &samples {
+            assert_eq!(s.origin, Origin::Centred);
+            assert_eq!(s.kinds.len(), s.poses.len());
+            let (u, v, _, c) = s.poses[0];
+            let (x, y) = s.crop.to_image(u as f64, v as f64);
+            // The crop and the pixels are those `/classify` gives the patch's first pose.
+            let crop = shot.crop_at(x, y).unwrap();
+            assert!((crop.cx - s.crop.cx).abs() < 1e-6 && (crop.cy - s.crop.cy).abs() < 1e-6);
+            assert!((crop.side - s.crop.side).abs() < 1e-6);
+            let served = shot.patch_as(&crop, &[Channel::Ir, Channel::Depth], opts.depth_norm).unwrap();
+            assert!(served.iter().zip(&s.pixels).all(|(a, &b)| (a.round().clamp(0.0, 255.0) as u8) == b));
+            first_positive += usize::from(c);
+            for (i, (&(u, v, t, c), &kind)) in s.poses.iter().zip(&s.kinds).enumerate() {
+                let (px, py) = s.crop.to_image(u as f64, v as f64);
+                assert_eq!(c == 1, exact.positive(px, py, t as f64), "pose {i} at ({px}, {py}, {t})");
+                assert!((px - x).hypot(py - y) <= crate::exact::HARD_WITHIN_PX + 1e-6);
+                assert_eq!(kind == PoseKind::Centre as u8, i > 0);
+                if i > 0 && (px - x).hypot(py - y) < 1e-6 {
+                    at_centre[usize::from(c)] += 1;
+                }
+            }
+        }
+        // Half the patches are cut for a positive (a few may fall on a hole of the sensor depth).
+        assert!((8..=10).contains(&first_positive), "{first_positive} positive first poses");
+        // The further poses at the centre try other angles: both classes occur.
+        assert!(at_centre[0] > 0 && at_centre[1] > 0, "{at_centre:?}");
     }
 
     #[test]

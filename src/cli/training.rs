@@ -73,6 +73,11 @@ pub struct DatasetArgs {
     /// SPEC §5; 0 = none).
     #[arg(long, default_value_t = Options::default().background)]
     background: usize,
+    /// Centred patches per scene with a noise-free depth (exact rule): each sized and centred on
+    /// one pose as `/classify` cuts it, the poses drawn as the classifier's balanced accuracy
+    /// draws them (0 = none).
+    #[arg(long, default_value_t = Options::default().centred)]
+    centred: usize,
     /// How poses of scenes with a noise-free depth are classed: `exact` (default: SPEC §3 on
     /// the noise-free depth within --within-px / --within-deg, every pose) or `spec5` (SPEC §5's
     /// ±π/12 label rule, the export as it was). Scenes without one always use SPEC §5.
@@ -105,6 +110,7 @@ impl TryFrom<&DatasetArgs> for Options {
             seed: a.split.seed,
             max_poses: a.max_poses,
             background: a.background,
+            centred: a.centred,
             rule: a.label_rule.as_deref().and_then(LabelRule::from_name).unwrap_or_default(),
             tolerance: Tolerance { px: a.within_px, deg: a.within_deg },
             selection: Selection::from(&a.selection),

@@ -9,6 +9,8 @@ import torch
 CHANNELS = {"ir,depth": [0, 1], "depth": [1]}
 # pose_kind of a hard negative drawn beside a positive (src/dataset.rs, PoseKind::Hard).
 HARD = 3
+# patch_class of a patch sized and centred on one pose as /classify cuts it (src/dataset.rs, Origin::Centred).
+CENTRED = 3
 
 
 class Split:
@@ -28,6 +30,15 @@ class Split:
         kind_path = d / "pose_kind.npy"
         self.kind = torch.from_numpy(np.load(kind_path).astype(np.int64)) if kind_path.exists() else torch.zeros_like(self.success)
         self.hard = torch.nonzero((self.success == 0) & (self.kind == HARD)).flatten()
+        # Poses of centred patches, by class, for batches that mix them in at a chosen share.
+        centred = torch.from_numpy(self.patch_class == CENTRED)[self.pose_patch]
+        self.centred_positive = torch.nonzero(centred & (self.success == 1)).flatten()
+        self.centred_negative = torch.nonzero(centred & (self.success == 0)).flatten()
+        # The first pose of each centred patch: the one it was cut for, drawn as SPEC §9's balanced
+        # accuracy draws its poses.
+        first = torch.ones_like(self.pose_patch, dtype=torch.bool)
+        first[1:] = self.pose_patch[1:] != self.pose_patch[:-1]
+        self.centred_first = torch.nonzero(centred & first).flatten()
         # Per patch, where its positive / negative poses sit in `positive` / `negative` (both sorted by pose,
         # and poses are stored patch by patch), for drawing more poses of the same patch.
         n = len(self.patches)
@@ -42,7 +53,7 @@ class Split:
         """Pose counts: positives, negatives and the hard share of the negatives."""
         n_neg = max(1, len(self.negative))
         return (f"{len(self.patches)} patches, {len(self)} poses: {len(self.positive)} positive, {len(self.negative)} negative "
-                f"({len(self.hard) / n_neg:.0%} of them hard negatives)")
+                f"({len(self.hard) / n_neg:.0%} of them hard negatives); {len(self.centred_first)} centred patches")
 
     def gather(self, idx: torch.Tensor):
         """Patches (float, [0, 255]), poses and targets of pose indices."""
@@ -73,12 +84,23 @@ def read_index(root: Path) -> dict:
     return json.loads((Path(root) / "index.json").read_text())
 
 
-def balanced_batch(split: Split, size: int, gen: torch.Generator, hard_share: float | None = None) -> torch.Tensor:
+def balanced_batch(split: Split, size: int, gen: torch.Generator, hard_share: float | None = None,
+                   centred_share: float = 0.0) -> torch.Tensor:
     """The thesis's sampler: a coin flip per sample picks the class, then a random pose of it.
 
     With `hard_share`, that share of the negatives is drawn from the hard negatives (where the export has any);
-    without, negatives are drawn uniformly, so hard ones come in the export's own proportion.
+    without, negatives are drawn uniformly, so hard ones come in the export's own proportion. With
+    `centred_share` (and centred patches in the export), that share of the batch is drawn the same way from the
+    poses of centred patches only.
     """
+    n_centred = int(round(size * centred_share)) if len(split.centred_positive) and len(split.centred_negative) else 0
+    if n_centred:
+        coin = torch.rand(n_centred, generator=gen) < 0.5
+        n_pos = int(coin.sum())
+        pos = split.centred_positive[torch.randint(len(split.centred_positive), (n_pos,), generator=gen)]
+        neg = split.centred_negative[torch.randint(len(split.centred_negative), (n_centred - n_pos,), generator=gen)]
+        rest = balanced_batch(split, size - n_centred, gen, hard_share)
+        return torch.cat([pos, neg, rest])
     coin = torch.rand(size, generator=gen) < 0.5
     n_pos = int(coin.sum())
     pos = split.positive[torch.randint(len(split.positive), (n_pos,), generator=gen)]

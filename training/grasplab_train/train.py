@@ -31,6 +31,15 @@ def metrics(prob: np.ndarray, truth: np.ndarray, threshold: float) -> dict:
     }
 
 
+def balanced(prob: np.ndarray, truth: np.ndarray, threshold: float) -> float:
+    """Mean of recall and specificity at `threshold` (SPEC §9)."""
+    pred = prob >= threshold
+    pos, neg = truth == 1, truth == 0
+    recall = float(np.sum(pred & pos)) / max(1, int(np.sum(pos)))
+    specificity = float(np.sum(~pred & neg)) / max(1, int(np.sum(neg)))
+    return 0.5 * (recall + specificity)
+
+
 @torch.no_grad()
 def evaluate(net: GraspNet, split: Split, idx: torch.Tensor, batch: int = 500) -> np.ndarray:
     net.eval()
@@ -79,6 +88,9 @@ def main(argv=None):
                     help="weight of the positive class in the loss; >1 trades precision for recall at a fixed threshold")
     ap.add_argument("--hard-share", type=float, default=None,
                     help="share of each batch's negatives drawn from the hard negatives (pose_kind 3); default: the export's mix")
+    ap.add_argument("--centred-share", type=float, default=0.5,
+                    help="share of each batch drawn from the poses of centred patches (patch_class 3: cut around one "
+                         "pose as /classify cuts it), where the export has them")
     ap.add_argument("--resume", type=Path,
                     help="continue from NAME.pt; steps count on from its log NAME.log.jsonl, the Adam state comes from "
                          "NAME.opt.pt when there is one (a periodic checkpoint), else restarts")
@@ -112,6 +124,10 @@ def main(argv=None):
     loss_fn = nn.CrossEntropyLoss(weight=torch.tensor([1.0, args.pos_weight]))
     val_idx = torch.randperm(len(val), generator=torch.Generator().manual_seed(99))[: args.val_poses]
     val_truth = val.success[val_idx].numpy()
+    # The served question: the pose each centred validation patch was cut for (SPEC §9's balanced accuracy).
+    centred_idx = val.centred_first[torch.randperm(len(val.centred_first), generator=torch.Generator().manual_seed(98))
+                                    [: args.val_poses]]
+    centred_truth = val.success[centred_idx].numpy()
 
     args.out.parent.mkdir(parents=True, exist_ok=True)
     log_path = args.out.with_suffix(".log.jsonl")
@@ -126,7 +142,7 @@ def main(argv=None):
         lr = args.lr_min + 0.5 * (args.lr - args.lr_min) * (1 + math.cos(math.pi * (step - 1) / max(1, total_steps)))
         for group in opt.param_groups:
             group["lr"] = lr
-        idx = balanced_batch(train, args.batch, gen, args.hard_share)
+        idx = balanced_batch(train, args.batch, gen, args.hard_share, args.centred_share)
         extra = train.more_poses(train.pose_patch[idx], args.extra_poses, gen)
         all_idx = torch.cat([idx.unsqueeze(1), extra], dim=1)  # [B, 1 + K]
         patches = train.patches[train.pose_patch[idx]].float()
@@ -149,8 +165,10 @@ def main(argv=None):
             prob = evaluate(net, val, val_idx)
             rec["val"] = metrics(prob, val_truth, 0.5)
             rec["val_0.9"] = metrics(prob, val_truth, 0.9)
-            print(f"step {step}: loss {float(loss):.4f} val {rec['val']} at 0.9 {rec['val_0.9']} ({rec['seconds']:.0f} s)",
-                  flush=True)
+            if len(centred_idx):
+                rec["val_centred_balanced"] = balanced(evaluate(net, val, centred_idx), centred_truth, 0.5)
+            print(f"step {step}: loss {float(loss):.4f} val {rec['val']} at 0.9 {rec['val_0.9']} "
+                  f"centred balanced accuracy {rec.get('val_centred_balanced')} ({rec['seconds']:.0f} s)", flush=True)
         log.write(json.dumps(rec) + "\n")
         log.flush()
         history.append(rec)
@@ -164,6 +182,8 @@ def main(argv=None):
     save_checkpoint(net, args.out.with_suffix(".pt"))
     prob = evaluate(net, val, val_idx)
     final = {f"{t}": metrics(prob, val_truth, t) for t in (0.5, 0.7, 0.9)}
+    if len(centred_idx):
+        final["centred_balanced_accuracy_0.5"] = balanced(evaluate(net, val, centred_idx), centred_truth, 0.5)
     card = {
         "name": args.out.name,
         "file": onnx_path.name,
@@ -201,6 +221,7 @@ def main(argv=None):
             "loss": f"cross-entropy, positive class weight {args.pos_weight}",
             "sampler": "coin flip per sample for the class, random rotation by k*pi/2; "
             f"{args.extra_poses} further coin-flip poses of each sampled patch share its trunk run; "
+            f"{args.centred_share:.0%} of each batch from the poses of centred patches (where the export has them); "
             + (f"{args.hard_share:.0%} of the negatives drawn from the hard negatives" if args.hard_share is not None
                else "negatives drawn uniformly (hard negatives in the export's proportion)"),
             "seconds": round(elapsed, 1),
