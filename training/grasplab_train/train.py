@@ -167,7 +167,7 @@ def main(argv=None):
             rec["val_0.9"] = metrics(prob, val_truth, 0.9)
             if len(centred_idx):
                 rec["val_centred_balanced"] = balanced(evaluate(net, val, centred_idx), centred_truth, 0.5)
-            print(f"step {step}: loss {float(loss):.4f} val {rec['val']} at 0.9 {rec['val_0.9']} "
+            print(f"step {step}: loss {float(loss.detach()):.4f} val {rec['val']} at 0.9 {rec['val_0.9']} "
                   f"centred balanced accuracy {rec.get('val_centred_balanced')} ({rec['seconds']:.0f} s)", flush=True)
         log.write(json.dumps(rec) + "\n")
         log.flush()

@@ -13,6 +13,7 @@ import numpy as np
 import torch
 
 from grasplab_train import train
+from grasplab_train.data import Split, balanced_batch
 from grasplab_train.model import GraspNet, ServedModel, load_checkpoint, rotate
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -29,12 +30,18 @@ def test_two_steps_export_and_tract_agree(tmp_path):
     run("dataset", "--data", tmp_path / "store", "--out", tmp_path / "ds", "--val-fraction", "0.34")
     index = json.loads((tmp_path / "ds" / "index.json").read_text())
     assert index["train"]["patches"] > 0 and index["val"]["patches"] > 0
+    # Centred patches (patch_class 3) come with the default export, and the sampler finds them.
+    split = Split(tmp_path / "ds", "train", "depth")
+    assert np.sum(split.patch_class == 3) > 0 and len(split.centred_first) == np.sum(split.patch_class == 3)
+    batch = balanced_batch(split, 40, torch.Generator().manual_seed(0), centred_share=0.5)
+    assert int(np.sum(split.patch_class[split.pose_patch[batch[:20]].numpy()] == 3)) == 20
 
     out = tmp_path / "model" / "tiny"
     train.main(["--data", str(tmp_path / "ds"), "--channels", "ir,depth", "--out", str(out), "--steps", "2",
                 "--batch", "16", "--val-every", "1", "--val-poses", "64"])
     card = json.loads(out.with_suffix(".json").read_text())
     assert card["channels"] == ["ir", "depth"] and card["training"]["steps"] == 2
+    assert 0.0 <= card["metrics_val_poses"]["centred_balanced_accuracy_0.5"] <= 1.0
 
     # The same inputs through PyTorch (the served form) and through tract.
     patches = np.load(tmp_path / "ds" / "train" / "patches.npy")[:3].astype(np.float32)
