@@ -107,6 +107,10 @@ pub struct Report {
     pub positive: [Counts; 3],
     /// Table 3.2 counts, one per threshold.
     pub negative: [Counts; 3],
+    /// Tables 3.1 and 3.2 with exact geometry on the noise-free depth as the classifier (a pose
+    /// scores 1 iff SPEC §9's exact rule calls it positive), on the scenes that have one: what a
+    /// model that learned exact geometry perfectly would score against SPEC §5's label rule.
+    pub exact: Option<(Counts, Counts)>,
 }
 
 /// The thesis's rows (SPEC §7): (precision, recall, accuracy, FP error °, negative accuracy) at 0.9.
@@ -145,6 +149,29 @@ pub fn evaluate(store: &Store, model: &Model, scene_ids: &[i64], opts: &Options)
             .iter()
             .flat_map(|(_, l)| dataset::label_samples(&images, scene.fx, id, l, &opts, &mut rng))
             .collect();
+        // Exact geometry as a classifier, on the same poses.
+        if let Some(clean) = store.clean_depth(&scene)? {
+            let gt = ground_truth::Params { fx: scene.fx, ..Default::default() };
+            let exact = ExactLabels::new(&clean, &gt, Tolerance::default())
+                .map_err(|e| EvalError::Exact { scene: id, source: e })?;
+            let (pos, neg) = report.exact.get_or_insert_with(Default::default);
+            for s in &samples {
+                let orientation = s.label.grasp_orientation();
+                let c = if s.positive { &mut *pos } else { &mut *neg };
+                for &(u, v, theta, truth) in &s.poses {
+                    let (x, y) = s.crop.to_image(u as f64, v as f64);
+                    match (exact.positive(x, y, theta as f64), truth == 1) {
+                        (true, true) => c.tp += 1,
+                        (true, false) => {
+                            c.fp += 1;
+                            c.fp_error_deg += angle_diff(theta as f64, orientation).to_degrees();
+                        }
+                        (false, false) => c.tn += 1,
+                        (false, true) => c.fn_ += 1,
+                    }
+                }
+            }
+        }
         let counted: Vec<Result<(bool, [Counts; 3]), EvalError>> = samples
             .par_iter()
             .map(|s| {
@@ -208,6 +235,16 @@ pub fn format_tables(model: &str, r: &Report) -> String {
             c.fp_error()
         );
     }
+    if let Some((c, _)) = &r.exact {
+        let _ = writeln!(
+            out,
+            "| exact geometry | {:.1} % | {:.1} % | {:.1} % | {:.1}° |",
+            100.0 * c.precision(),
+            100.0 * c.recall(),
+            100.0 * c.accuracy(),
+            c.fp_error()
+        );
+    }
     if let Some(v) = thesis {
         let _ = writeln!(
             out,
@@ -224,8 +261,18 @@ pub fn format_tables(model: &str, r: &Report) -> String {
     for (k, t) in THRESHOLDS.iter().enumerate() {
         let _ = writeln!(out, "| {t} | {:.1} % |", 100.0 * r.negative[k].accuracy());
     }
+    if let Some((_, c)) = &r.exact {
+        let _ = writeln!(out, "| exact geometry | {:.1} % |", 100.0 * c.accuracy());
+    }
     if let Some(v) = thesis {
         let _ = writeln!(out, "| thesis 0.9 | {:.0} % |", 100.0 * v[4]);
+    }
+    if r.exact.is_some() {
+        let _ = writeln!(
+            out,
+            "\n(exact geometry: a pose scores 1 iff SPEC §3 holds on the noise-free depth within 2 px / 10°, \
+             judged by SPEC §5's label rule as the tables judge the model)"
+        );
     }
     out
 }

@@ -83,6 +83,16 @@ fn families_import_into_folders_and_one_can_be_left_out() {
         assert!(n("hard") >= 20, "{c}");
     }
     assert_eq!(rows[0]["counts"][1]["threshold"], 0.9);
+    // Exact geometry as a classifier is judged on the tables' own poses, with their truth.
+    assert!(out.contains("| exact geometry |"), "{out}");
+    let n = |c: &serde_json::Value, k: &str| c[k].as_u64().unwrap();
+    for (k, table) in ["positive", "negative"].iter().enumerate() {
+        let (e, model) = (&report["exact"][k], &report[*table][0]);
+        assert_eq!(n(e, "tp") + n(e, "fn_"), n(model, "tp") + n(model, "fn_"), "{table}: {e}");
+        assert_eq!(n(e, "tn") + n(e, "fp"), n(model, "tn") + n(model, "fp"), "{table}: {e}");
+    }
+    let counted: u64 = (0..2).flat_map(|k| ["tp", "fp", "tn", "fn_"].map(|c| n(&report["exact"][k], c))).sum();
+    assert!(counted > 0, "{}", report["exact"]);
     let out = grasplab(&[&["eval"][..], &common, &["--balanced-poses", "10"]].concat());
     for folder in ["synth/links", "synth/rings", "all"] {
         assert!(out.contains(&format!("| {folder} | 2 |")) || folder == "all" && out.contains("| all | 4 |"), "{out}");
