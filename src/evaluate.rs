@@ -18,7 +18,7 @@ use crate::multigrasp;
 use crate::patch::{Channel, INPUT_SIZE, Shot};
 use crate::rng::Rng;
 use crate::scoring::ScoringError;
-use crate::store::{Store, StoreError};
+use crate::store::{SceneInfo, Store, StoreError};
 
 /// Why an evaluation failed.
 #[derive(Debug, thiserror::Error)]
@@ -87,6 +87,20 @@ impl Counts {
     pub fn fp_error(&self) -> f64 {
         self.fp_error_deg / self.fp.max(1) as f64
     }
+    /// Counts one pose: predicted positive or not, truly positive or not, and its orientation
+    /// error (degrees), which a false positive adds to the sum.
+    fn count(&mut self, predicted: bool, truth: bool, error_deg: f64) {
+        match (predicted, truth) {
+            (true, true) => self.tp += 1,
+            (true, false) => {
+                self.fp += 1;
+                self.fp_error_deg += error_deg;
+            }
+            (false, false) => self.tn += 1,
+            (false, true) => self.fn_ += 1,
+        }
+    }
+
     fn add(&mut self, o: &Counts) {
         self.tp += o.tp;
         self.fp += o.fp;
@@ -111,6 +125,21 @@ pub struct Report {
     /// scores 1 iff SPEC §9's exact rule calls it positive), on the scenes that have one: what a
     /// model that learned exact geometry perfectly would score against SPEC §5's label rule.
     pub exact: Option<(Counts, Counts)>,
+}
+
+impl Report {
+    /// Adds one patch's counts to Table 3.1 (`positive`) or 3.2.
+    fn add(&mut self, positive: bool, c: &[Counts; 3]) {
+        let (target, n) = if positive {
+            (&mut self.positive, &mut self.patches.0)
+        } else {
+            (&mut self.negative, &mut self.patches.1)
+        };
+        *n += 1;
+        for (t, c) in target.iter_mut().zip(c) {
+            t.add(c);
+        }
+    }
 }
 
 /// The thesis's rows (SPEC §7): (precision, recall, accuracy, FP error °, negative accuracy) at 0.9.
@@ -149,65 +178,123 @@ pub fn evaluate(store: &Store, model: &Model, scene_ids: &[i64], opts: &Options)
             .iter()
             .flat_map(|(_, l)| dataset::label_samples(&images, scene.fx, id, l, &opts, &mut rng))
             .collect();
-        // Exact geometry as a classifier, on the same poses.
-        if let Some(clean) = store.clean_depth(&scene)? {
-            let gt = ground_truth::Params { fx: scene.fx, ..Default::default() };
-            let exact = ExactLabels::new(&clean, &gt, Tolerance::default())
-                .map_err(|e| EvalError::Exact { scene: id, source: e })?;
-            let (pos, neg) = report.exact.get_or_insert_with(Default::default);
-            for s in &samples {
-                let orientation = s.label.grasp_orientation();
-                let c = if s.positive { &mut *pos } else { &mut *neg };
-                for &(u, v, theta, truth) in &s.poses {
-                    let (x, y) = s.crop.to_image(u as f64, v as f64);
-                    match (exact.positive(x, y, theta as f64), truth == 1) {
-                        (true, true) => c.tp += 1,
-                        (true, false) => {
-                            c.fp += 1;
-                            c.fp_error_deg += angle_diff(theta as f64, orientation).to_degrees();
-                        }
-                        (false, false) => c.tn += 1,
-                        (false, true) => c.fn_ += 1,
-                    }
-                }
-            }
-        }
+        tally_exact(store, &scene, &samples, &mut report)?;
         let counted: Vec<Result<(bool, [Counts; 3]), EvalError>> = samples
             .par_iter()
             .map(|s| {
                 let probs = score_sample(model, s).map_err(|e| EvalError::Model { scene: id, source: e.into() })?;
-                let orientation = s.label.grasp_orientation();
-                let mut c = [Counts::default(); 3];
-                for (k, &t) in THRESHOLDS.iter().enumerate() {
-                    for (p, &(_, _, theta, truth)) in probs.iter().zip(&s.poses) {
-                        match ((*p as f64) >= t, truth == 1) {
-                            (true, true) => c[k].tp += 1,
-                            (true, false) => {
-                                c[k].fp += 1;
-                                c[k].fp_error_deg += angle_diff(theta as f64, orientation).to_degrees();
-                            }
-                            (false, false) => c[k].tn += 1,
-                            (false, true) => c[k].fn_ += 1,
-                        }
-                    }
-                }
-                Ok((s.positive, c))
+                Ok((s.positive, tally(s, &probs)))
             })
             .collect();
         for r in counted {
             let (positive, c) = r?;
-            let (target, n) = if positive {
-                (&mut report.positive, &mut report.patches.0)
-            } else {
-                (&mut report.negative, &mut report.patches.1)
-            };
-            *n += 1;
-            for k in 0..3 {
-                target[k].add(&c[k]);
-            }
+            report.add(positive, &c);
         }
     }
     Ok(report)
+}
+
+/// Grid positions of a label kept by [`evaluate_served`] (each with all 18 angles).
+pub const SERVED_POSITIONS: usize = 64;
+
+/// Tables 3.1 and 3.2 as the server would score the same poses: for each label, one SPEC §5
+/// patch's grid poses (at most [`SERVED_POSITIONS`] positions of it, drawn at random, with all
+/// their angles), each scored as `/classify` scores it — on a patch sized and centred on the
+/// pose — and judged by the same label rule. [`evaluate`] scores them inside the label's patch,
+/// as the thesis did; the server never does (SPEC §9), so this is the figure a client sees.
+pub fn evaluate_served(store: &Store, model: &Model, scene_ids: &[i64], opts: &Options) -> Result<Report, EvalError> {
+    let mut report = Report { scenes: scene_ids.to_vec(), ..Default::default() };
+    let opts = Options {
+        max_poses: usize::MAX,
+        per_positive: 1,
+        per_negative: 1,
+        depth_norm: model.depth_norm,
+        ..opts.clone()
+    };
+    for &id in scene_ids {
+        let scene = store.scene(id)?;
+        let images = store.scene_images(&scene)?;
+        let (_, labels) = store.labels(id)?;
+        let mut rng = Rng::new(opts.seed ^ (id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0x5E4E);
+        let mut samples: Vec<Sample> = labels
+            .iter()
+            .flat_map(|(_, l)| dataset::label_samples(&images, scene.fx, id, l, &opts, &mut rng))
+            .collect();
+        for s in &mut samples {
+            keep_positions(s, SERVED_POSITIONS, &mut rng);
+        }
+        tally_exact(store, &scene, &samples, &mut report)?;
+        let shot = Shot { depth: &images.depth, ir: images.ir.as_ref(), fx: scene.fx, gripper: opts.gripper };
+        for s in &samples {
+            let poses: Vec<GraspPose> = s
+                .poses
+                .iter()
+                .map(|&(u, v, t, _)| {
+                    let (x, y) = s.crop.to_image(u as f64, v as f64);
+                    GraspPose::new(x, y, t as f64)
+                })
+                .collect();
+            let probs = crate::scoring::classify(model, &shot, &poses)
+                .map_err(|e| EvalError::Model { scene: id, source: e })?;
+            report.add(s.positive, &tally(s, &probs));
+        }
+    }
+    Ok(report)
+}
+
+/// Keeps the poses of at most `n` of a sample's grid positions, drawn at random.
+fn keep_positions(s: &mut Sample, n: usize, rng: &mut Rng) {
+    let mut positions: Vec<(u32, u32)> = s.poses.iter().map(|p| (p.0.to_bits(), p.1.to_bits())).collect();
+    positions.sort_unstable();
+    positions.dedup();
+    let keep = positions.len().min(n);
+    for i in 0..keep {
+        let j = i + rng.below(positions.len() - i);
+        positions.swap(i, j);
+    }
+    positions.truncate(keep);
+    positions.sort_unstable();
+    let mut kept = Vec::new();
+    let mut kinds = Vec::new();
+    for (p, &k) in s.poses.iter().zip(&s.kinds) {
+        if positions.binary_search(&(p.0.to_bits(), p.1.to_bits())).is_ok() {
+            kept.push(*p);
+            kinds.push(k);
+        }
+    }
+    s.poses = kept;
+    s.kinds = kinds;
+}
+
+/// Table counts of one sample's poses with success probabilities `probs`, per threshold.
+fn tally(s: &Sample, probs: &[f32]) -> [Counts; 3] {
+    let orientation = s.label.grasp_orientation();
+    THRESHOLDS.map(|t| {
+        let mut c = Counts::default();
+        for (p, &(_, _, theta, truth)) in probs.iter().zip(&s.poses) {
+            c.count((*p as f64) >= t, truth == 1, angle_diff(theta as f64, orientation).to_degrees());
+        }
+        c
+    })
+}
+
+/// Adds exact geometry as a classifier (the noise-free depth's exact rule) on the samples'
+/// poses to `report.exact`, where the scene has a noise-free depth.
+fn tally_exact(store: &Store, scene: &SceneInfo, samples: &[Sample], report: &mut Report) -> Result<(), EvalError> {
+    let Some(clean) = store.clean_depth(scene)? else { return Ok(()) };
+    let gt = ground_truth::Params { fx: scene.fx, ..Default::default() };
+    let exact = ExactLabels::new(&clean, &gt, Tolerance::default())
+        .map_err(|e| EvalError::Exact { scene: scene.id, source: e })?;
+    let (pos, neg) = report.exact.get_or_insert_with(Default::default);
+    for s in samples {
+        let orientation = s.label.grasp_orientation();
+        let c = if s.positive { &mut *pos } else { &mut *neg };
+        for &(u, v, theta, truth) in &s.poses {
+            let (x, y) = s.crop.to_image(u as f64, v as f64);
+            c.count(exact.positive(x, y, theta as f64), truth == 1, angle_diff(theta as f64, orientation).to_degrees());
+        }
+    }
+    Ok(())
 }
 
 /// The report as the thesis's two tables, ours beside the thesis's row.

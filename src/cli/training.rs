@@ -248,6 +248,15 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
     let report = evaluate::evaluate(&store, &model, &scenes, &opts).plain()?;
     println!("{}", evaluate::format_tables(&a.model, &report));
     println!("({:.1} s)", started.elapsed().as_secs_f64());
+    let started = Instant::now();
+    let served = evaluate::evaluate_served(&store, &model, &scenes, &opts).plain()?;
+    println!(
+        "\nThe same tables as served: one patch's grid poses per label (at most {} positions, every angle), each \
+         scored as /classify scores it, on a patch sized and centred on the pose\n",
+        evaluate::SERVED_POSITIONS
+    );
+    println!("{}", evaluate::format_tables(&a.model, &served));
+    println!("({:.1} s)", started.elapsed().as_secs_f64());
     let mut balanced = Vec::new();
     if a.balanced_poses > 0 {
         let started = Instant::now();
@@ -266,14 +275,15 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
         println!("{}", evaluate::format_detection(&rows));
     }
     if let Some(p) = &a.json {
-        /// The JSON report: the tables' fields as before, and the balanced accuracy beside.
+        /// The JSON report: the tables' fields as before, the balanced accuracy and the tables as served beside.
         #[derive(serde::Serialize)]
         struct Json<'a> {
             #[serde(flatten)]
             report: &'a evaluate::Report,
             balanced: &'a [evaluate::Balanced],
+            served: &'a evaluate::Report,
         }
-        let json = Json { report: &report, balanced: &balanced };
+        let json = Json { report: &report, balanced: &balanced, served: &served };
         write(p, serde_json::to_string_pretty(&json).context("cannot encode the report")?.as_bytes())?;
     }
     Ok(())

@@ -93,6 +93,17 @@ fn families_import_into_folders_and_one_can_be_left_out() {
     }
     let counted: u64 = (0..2).flat_map(|k| ["tp", "fp", "tn", "fn_"].map(|c| n(&report["exact"][k], c))).sum();
     assert!(counted > 0, "{}", report["exact"]);
+    // The tables as served: one patch per label, at most 64 grid positions of it with all 18 angles.
+    let served = &report["served"];
+    assert!(out.contains("The same tables as served"), "{out}");
+    let patches = served["patches"].as_array().unwrap();
+    let count = |v: &serde_json::Value, k: usize| v["patches"][k].as_u64().unwrap();
+    assert_eq!((count(served, 0) * 10, count(served, 1)), (count(&report, 0), count(&report, 1)), "{served}");
+    assert!(count(served, 0) + count(served, 1) > 0);
+    for (table, k) in [("positive", 0), ("negative", 1)] {
+        let poses: u64 = ["tp", "fp", "tn", "fn_"].map(|c| n(&served[table][0], c)).iter().sum();
+        assert!(poses <= patches[k].as_u64().unwrap() * 64 * 18, "{table}: {served}");
+    }
     let out = grasplab(&[&["eval"][..], &common, &["--balanced-poses", "10"]].concat());
     for folder in ["synth/links", "synth/rings", "all"] {
         assert!(out.contains(&format!("| {folder} | 2 |")) || folder == "all" && out.contains("| all | 4 |"), "{out}");

@@ -43,12 +43,19 @@ def main(argv=None):
     fig.tight_layout()
     fig.savefig(args.out / "training-loss.png", dpi=100)
 
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4), sharey=True)
-    for metric, ax in zip(["accuracy", "precision", "recall"], axes):
+    # The served question, where a log has it: balanced accuracy on the validation split's centred patches.
+    centred = any("val_centred_balanced" in r for recs in runs.values() for r in recs)
+    panels = ["accuracy", "precision", "recall"] + (["centred"] if centred else [])
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels), 4), sharey=True)
+    for metric, ax in zip(panels, axes):
         for name, recs in runs.items():
-            v = [r for r in recs if "val" in r]
-            ax.plot([r["step"] for r in v], [r["val"][metric] for r in v], marker="o", label=name)
-        ax.set_title(f"validation {metric} (threshold 0.5)")
+            if metric == "centred":
+                v = [r for r in recs if "val_centred_balanced" in r]
+                ax.plot([r["step"] for r in v], [r["val_centred_balanced"] for r in v], marker="o", label=name)
+            else:
+                v = [r for r in recs if "val" in r]
+                ax.plot([r["step"] for r in v], [r["val"][metric] for r in v], marker="o", label=name)
+        ax.set_title("balanced accuracy, centred poses" if metric == "centred" else f"validation {metric} (threshold 0.5)")
         ax.set_xlabel("step")
         ax.grid(alpha=0.3)
     axes[0].set_ylim(0, 1)
