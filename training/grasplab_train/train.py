@@ -14,6 +14,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from .card import phases
 from .data import Split, balanced_batch, read_index
 from .model import GraspNet, ServedModel, load_checkpoint, rotate, save_checkpoint
 
@@ -230,6 +231,10 @@ def main(argv=None):
         },
         "metrics_val_poses": final,
     }
+    # A finished run resumed (NAME.pt beside its card NAME.json) hands its phases on.
+    earlier_card = args.resume.with_suffix(".json") if args.resume else None
+    if earlier_card is not None and not args.resume.name.endswith(".ckpt.pt") and earlier_card.exists():
+        card["earlier_phases"] = phases(json.loads(earlier_card.read_text()))
     args.out.with_suffix(".json").write_text(json.dumps(card, indent=2) + "\n")
     print(json.dumps(final))
 

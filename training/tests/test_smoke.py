@@ -58,6 +58,13 @@ def test_two_steps_export_and_tract_agree(tmp_path):
     torch_scores = reference_scores(out.with_suffix(".onnx"), patches, poses)
     assert np.max(np.abs(torch_scores - tract)) < 1e-4
 
+    # A finished run resumed hands its data and training on as the card's earlier phases.
+    again = tmp_path / "model" / "again"
+    train.main(["--data", str(tmp_path / "ds"), "--channels", "ir,depth", "--out", str(again), "--steps", "1",
+                "--batch", "16", "--val-every", "1", "--val-poses", "64", "--resume", str(out.with_suffix(".pt"))])
+    card = json.loads(again.with_suffix(".json").read_text())
+    assert [p["training"]["steps"] for p in card["earlier_phases"]] == [2] and card["training"]["steps"] == 3
+
     # A run killed after a periodic checkpoint resumes from it: weights, Adam state, the log so far.
     small = ["--data", str(tmp_path / "ds"), "--channels", "depth", "--batch", "16", "--val-every", "10",
              "--val-poses", "64"]
