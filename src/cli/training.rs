@@ -174,6 +174,9 @@ pub struct EvalArgs {
     /// depth (synthetic): P@1, P@5, P@10, precision and coverage per method (SPEC §9).
     #[arg(long)]
     multigrasp: bool,
+    /// Skip the thesis's tables (both protocols), e.g. to measure detection alone.
+    #[arg(long)]
+    no_tables: bool,
     /// Instead of the store, measure detection on this real depth frame: the share of the 10
     /// best grasps that lie on an object (needs --background-depth).
     #[arg(long, requires = "background_depth")]
@@ -244,19 +247,22 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
         return Err(CliError::msg(format!("{} has no labelled scene to evaluate", a.data.data.display())));
     }
     let opts = Options { seed: a.split.seed, ..Default::default() };
-    let started = Instant::now();
-    let report = evaluate::evaluate(&store, &model, &scenes, &opts).plain()?;
-    println!("{}", evaluate::format_tables(&a.model, &report));
-    println!("({:.1} s)", started.elapsed().as_secs_f64());
-    let started = Instant::now();
-    let served = evaluate::evaluate_served(&store, &model, &scenes, &opts).plain()?;
-    println!(
-        "\nThe same tables as served: one patch's grid poses per label (at most {} positions, every angle), each \
-         scored as /classify scores it, on a patch sized and centred on the pose\n",
-        evaluate::SERVED_POSITIONS
-    );
-    println!("{}", evaluate::format_tables(&a.model, &served));
-    println!("({:.1} s)", started.elapsed().as_secs_f64());
+    let (mut report, mut served) = (evaluate::Report::default(), evaluate::Report::default());
+    if !a.no_tables {
+        let started = Instant::now();
+        report = evaluate::evaluate(&store, &model, &scenes, &opts).plain()?;
+        println!("{}", evaluate::format_tables(&a.model, &report));
+        println!("({:.1} s)", started.elapsed().as_secs_f64());
+        let started = Instant::now();
+        served = evaluate::evaluate_served(&store, &model, &scenes, &opts).plain()?;
+        println!(
+            "\nThe same tables as served: one patch's grid poses per label (at most {} positions, every angle), each \
+             scored as /classify scores it, on a patch sized and centred on the pose\n",
+            evaluate::SERVED_POSITIONS
+        );
+        println!("{}", evaluate::format_tables(&a.model, &served));
+        println!("({:.1} s)", started.elapsed().as_secs_f64());
+    }
     let mut balanced = Vec::new();
     if a.balanced_poses > 0 {
         let started = Instant::now();
