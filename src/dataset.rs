@@ -177,6 +177,9 @@ pub enum PoseKind {
     Centre = 4,
 }
 
+/// The label corners of a patch without a label (all 0 in `patch_label.npy`).
+const NO_LABEL: crate::geometry::RotatedRect = crate::geometry::RotatedRect { points: [[0.0; 2]; 4] };
+
 /// Where a patch of the export comes from (`patch_class.npy`: a label patch is 0 or 1 by the
 /// label's class, the others 2 and 3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -405,20 +408,20 @@ pub fn centred_samples(
     opts: &Options,
     rng: &mut Rng,
 ) -> Vec<Sample> {
-    let (w, h) = (images.depth.width, images.depth.height);
+    // The crop `/classify` cuts, by the same code.
+    let shot = patch::Shot { depth: &images.depth, ir: images.ir.as_ref(), fx, gripper: opts.gripper };
     let last = (INPUT_SIZE - 1) as f64;
     let half = opts.centred / 2;
     let drawn = exact.balanced_poses(half, opts.centred - half, rng);
     let mut out = Vec::with_capacity(drawn.len());
     for d in drawn {
         let p = d.pose;
-        let Some(z) = patch::center_depth(&images.depth, p.x, p.y) else { continue };
-        let crop = patch::Crop::inside(p.x, p.y, patch::patch_side(fx, opts.gripper.stroke, z), w, h);
+        let Ok(crop) = shot.crop_at(p.x, p.y) else { continue };
         let mut s = Sample {
             scene,
             positive: false,
             origin: Origin::Centred,
-            label: crate::geometry::RotatedRect { points: [[0.0; 2]; 4] },
+            label: NO_LABEL,
             crop,
             pixels: patch_pixels(images, &crop, opts.depth_norm),
             poses: Vec::with_capacity(1 + CENTRED_AT_CENTRE + CENTRED_NEAR),
@@ -475,8 +478,16 @@ fn background_patches(
         let pixels = patch_pixels(images, &crop, opts.depth_norm);
         let poses = poses(&crop, rng);
         let kinds = vec![PoseKind::Uniform as u8; poses.len()];
-        let label = crate::geometry::RotatedRect { points: [[0.0; 2]; 4] };
-        out.push(Sample { scene, positive: false, origin: Origin::Background, label, crop, pixels, poses, kinds });
+        out.push(Sample {
+            scene,
+            positive: false,
+            origin: Origin::Background,
+            label: NO_LABEL,
+            crop,
+            pixels,
+            poses,
+            kinds,
+        });
     }
     out
 }
@@ -845,13 +856,19 @@ mod tests {
         assert_eq!(again[0].poses, samples[0].poses, "seeded");
     }
 
-    #[test]
-    fn exact_rule_classes_every_pose_by_exact_geometry_with_hard_negatives() {
+    /// A small synthetic scene with its exact labels and its images as the store gives them.
+    fn exact_scene() -> (crate::synth::SynthScene, ExactLabels, SceneImages) {
         let params = crate::synth::SynthParams { width: 320, height: 240, ..Default::default() };
         let scene = crate::synth::render(4, &params);
         let gt = crate::ground_truth::Params { fx: scene.fx, ..Default::default() };
         let exact = ExactLabels::new(&scene.clean_depth, &gt, Tolerance::default()).unwrap();
         let images = SceneImages { depth: scene.depth.clone(), ir: Some(scene.ir.clone()) };
+        (scene, exact, images)
+    }
+
+    #[test]
+    fn exact_rule_classes_every_pose_by_exact_geometry_with_hard_negatives() {
+        let (scene, exact, images) = exact_scene();
         let opts = Options { max_poses: 40, background: 4, ..Default::default() };
         assert_eq!(opts.rule, LabelRule::Exact, "the default");
         let mut rng = Rng::new(2);
@@ -889,11 +906,7 @@ mod tests {
     #[test]
     fn centred_patches_are_cut_as_classify_cuts_them_around_balanced_poses() {
         use patch::Channel;
-        let params = crate::synth::SynthParams { width: 320, height: 240, ..Default::default() };
-        let scene = crate::synth::render(4, &params);
-        let gt = crate::ground_truth::Params { fx: scene.fx, ..Default::default() };
-        let exact = ExactLabels::new(&scene.clean_depth, &gt, Tolerance::default()).unwrap();
-        let images = SceneImages { depth: scene.depth.clone(), ir: Some(scene.ir.clone()) };
+        let (scene, exact, images) = exact_scene();
         let opts = Options { centred: 20, ..Default::default() };
         let samples = centred_samples(&images, &exact, scene.fx, 1, &opts, &mut Rng::new(3));
         assert!(samples.len() >= 16, "{} of 20 poses got a patch", samples.len());

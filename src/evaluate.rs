@@ -18,7 +18,7 @@ use crate::multigrasp;
 use crate::patch::{Channel, INPUT_SIZE, Shot};
 use crate::rng::Rng;
 use crate::scoring::ScoringError;
-use crate::store::{SceneInfo, Store, StoreError};
+use crate::store::{Store, StoreError};
 
 /// Why an evaluation failed.
 #[derive(Debug, thiserror::Error)]
@@ -164,21 +164,53 @@ fn score_sample(model: &Model, s: &Sample) -> Result<Vec<f32>, ClassifierError> 
     model.score(&patch, &poses)
 }
 
-/// Evaluates `model` on the given scenes of `store`, with every grid pose of every patch.
-pub fn evaluate(store: &Store, model: &Model, scene_ids: &[i64], opts: &Options) -> Result<Report, EvalError> {
-    let mut report = Report { scenes: scene_ids.to_vec(), ..Default::default() };
+/// Tables 3.1 and 3.2 in both protocols (SPEC §7; docs/spec.md §7).
+#[derive(Debug, Clone, Default)]
+pub struct Tables {
+    /// The thesis's protocol: every grid pose of every SPEC §5 patch, scored inside the patch.
+    pub thesis: Report,
+    /// As served: for each label, one SPEC §5 patch's grid poses (at most [`SERVED_POSITIONS`]
+    /// positions of it, drawn at random, with all their angles), each scored as `/classify`
+    /// scores it — on a patch sized and centred on the pose — and judged by the same label rule.
+    /// The server never scores a pose off its patch's centre (SPEC §9), so this is the figure a
+    /// client sees.
+    pub served: Report,
+}
+
+/// Grid positions of a label kept by [`Tables::served`] (each with all 18 angles).
+pub const SERVED_POSITIONS: usize = 64;
+
+/// Evaluates `model` on the given scenes of `store`: both protocols of the tables, each scene
+/// read and its exact labels built once for both.
+pub fn evaluate(store: &Store, model: &Model, scene_ids: &[i64], opts: &Options) -> Result<Tables, EvalError> {
+    let empty = Report { scenes: scene_ids.to_vec(), ..Default::default() };
+    let mut tables = Tables { thesis: empty.clone(), served: empty };
     // The patches are cut as the model reads them.
     let opts = Options { max_poses: usize::MAX, depth_norm: model.depth_norm, ..opts.clone() };
+    let served_opts = Options { per_positive: 1, per_negative: 1, ..opts.clone() };
     for &id in scene_ids {
         let scene = store.scene(id)?;
         let images = store.scene_images(&scene)?;
         let (_, labels) = store.labels(id)?;
+        let draw = |opts: &Options, rng: &mut Rng| -> Vec<Sample> {
+            labels.iter().flat_map(|(_, l)| dataset::label_samples(&images, scene.fx, id, l, opts, rng)).collect()
+        };
         let mut rng = Rng::new(opts.seed ^ (id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0xE7A1);
-        let samples: Vec<Sample> = labels
-            .iter()
-            .flat_map(|(_, l)| dataset::label_samples(&images, scene.fx, id, l, &opts, &mut rng))
-            .collect();
-        tally_exact(store, &scene, &samples, &mut report)?;
+        let samples = draw(&opts, &mut rng);
+        let mut served_rng = Rng::new(opts.seed ^ (id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0x5E4E);
+        let mut served = draw(&served_opts, &mut served_rng);
+        for s in &mut served {
+            keep_positions(s, SERVED_POSITIONS, &mut served_rng);
+        }
+
+        if let Some(clean) = store.clean_depth(&scene)? {
+            let gt = ground_truth::Params { fx: scene.fx, ..Default::default() };
+            let exact = ExactLabels::new(&clean, &gt, Tolerance::default())
+                .map_err(|e| EvalError::Exact { scene: id, source: e })?;
+            tally_exact(&exact, &samples, &mut tables.thesis);
+            tally_exact(&exact, &served, &mut tables.served);
+        }
+
         let counted: Vec<Result<(bool, [Counts; 3]), EvalError>> = samples
             .par_iter()
             .map(|s| {
@@ -188,44 +220,11 @@ pub fn evaluate(store: &Store, model: &Model, scene_ids: &[i64], opts: &Options)
             .collect();
         for r in counted {
             let (positive, c) = r?;
-            report.add(positive, &c);
+            tables.thesis.add(positive, &c);
         }
-    }
-    Ok(report)
-}
 
-/// Grid positions of a label kept by [`evaluate_served`] (each with all 18 angles).
-pub const SERVED_POSITIONS: usize = 64;
-
-/// Tables 3.1 and 3.2 as the server would score the same poses: for each label, one SPEC §5
-/// patch's grid poses (at most [`SERVED_POSITIONS`] positions of it, drawn at random, with all
-/// their angles), each scored as `/classify` scores it — on a patch sized and centred on the
-/// pose — and judged by the same label rule. [`evaluate`] scores them inside the label's patch,
-/// as the thesis did; the server never does (SPEC §9), so this is the figure a client sees.
-pub fn evaluate_served(store: &Store, model: &Model, scene_ids: &[i64], opts: &Options) -> Result<Report, EvalError> {
-    let mut report = Report { scenes: scene_ids.to_vec(), ..Default::default() };
-    let opts = Options {
-        max_poses: usize::MAX,
-        per_positive: 1,
-        per_negative: 1,
-        depth_norm: model.depth_norm,
-        ..opts.clone()
-    };
-    for &id in scene_ids {
-        let scene = store.scene(id)?;
-        let images = store.scene_images(&scene)?;
-        let (_, labels) = store.labels(id)?;
-        let mut rng = Rng::new(opts.seed ^ (id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0x5E4E);
-        let mut samples: Vec<Sample> = labels
-            .iter()
-            .flat_map(|(_, l)| dataset::label_samples(&images, scene.fx, id, l, &opts, &mut rng))
-            .collect();
-        for s in &mut samples {
-            keep_positions(s, SERVED_POSITIONS, &mut rng);
-        }
-        tally_exact(store, &scene, &samples, &mut report)?;
         let shot = Shot { depth: &images.depth, ir: images.ir.as_ref(), fx: scene.fx, gripper: opts.gripper };
-        for s in &samples {
+        for s in &served {
             let poses: Vec<GraspPose> = s
                 .poses
                 .iter()
@@ -236,10 +235,10 @@ pub fn evaluate_served(store: &Store, model: &Model, scene_ids: &[i64], opts: &O
                 .collect();
             let probs = crate::scoring::classify(model, &shot, &poses)
                 .map_err(|e| EvalError::Model { scene: id, source: e })?;
-            report.add(s.positive, &tally(s, &probs));
+            tables.served.add(s.positive, &tally(s, &probs));
         }
     }
-    Ok(report)
+    Ok(tables)
 }
 
 /// Keeps the poses of at most `n` of a sample's grid positions, drawn at random.
@@ -278,13 +277,9 @@ fn tally(s: &Sample, probs: &[f32]) -> [Counts; 3] {
     })
 }
 
-/// Adds exact geometry as a classifier (the noise-free depth's exact rule) on the samples'
-/// poses to `report.exact`, where the scene has a noise-free depth.
-fn tally_exact(store: &Store, scene: &SceneInfo, samples: &[Sample], report: &mut Report) -> Result<(), EvalError> {
-    let Some(clean) = store.clean_depth(scene)? else { return Ok(()) };
-    let gt = ground_truth::Params { fx: scene.fx, ..Default::default() };
-    let exact = ExactLabels::new(&clean, &gt, Tolerance::default())
-        .map_err(|e| EvalError::Exact { scene: scene.id, source: e })?;
+/// Adds exact geometry as a classifier (`exact`, the noise-free depth's exact rule) on the
+/// samples' poses to `report.exact`.
+fn tally_exact(exact: &ExactLabels, samples: &[Sample], report: &mut Report) {
     let (pos, neg) = report.exact.get_or_insert_with(Default::default);
     for s in samples {
         let orientation = s.label.grasp_orientation();
@@ -294,7 +289,6 @@ fn tally_exact(store: &Store, scene: &SceneInfo, samples: &[Sample], report: &mu
             c.count(exact.positive(x, y, theta as f64), truth == 1, angle_diff(theta as f64, orientation).to_degrees());
         }
     }
-    Ok(())
 }
 
 /// The report as the thesis's two tables, ours beside the thesis's row.

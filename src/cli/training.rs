@@ -247,22 +247,21 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
         return Err(CliError::msg(format!("{} has no labelled scene to evaluate", a.data.data.display())));
     }
     let opts = Options { seed: a.split.seed, ..Default::default() };
-    let (mut report, mut served) = (evaluate::Report::default(), evaluate::Report::default());
-    if !a.no_tables {
+    let tables = if a.no_tables {
+        evaluate::Tables::default()
+    } else {
         let started = Instant::now();
-        report = evaluate::evaluate(&store, &model, &scenes, &opts).plain()?;
-        println!("{}", evaluate::format_tables(&a.model, &report));
-        println!("({:.1} s)", started.elapsed().as_secs_f64());
-        let started = Instant::now();
-        served = evaluate::evaluate_served(&store, &model, &scenes, &opts).plain()?;
+        let tables = evaluate::evaluate(&store, &model, &scenes, &opts).plain()?;
+        println!("{}", evaluate::format_tables(&a.model, &tables.thesis));
         println!(
             "\nThe same tables as served: one patch's grid poses per label (at most {} positions, every angle), each \
              scored as /classify scores it, on a patch sized and centred on the pose\n",
             evaluate::SERVED_POSITIONS
         );
-        println!("{}", evaluate::format_tables(&a.model, &served));
+        println!("{}", evaluate::format_tables(&a.model, &tables.served));
         println!("({:.1} s)", started.elapsed().as_secs_f64());
-    }
+        tables
+    };
     let mut balanced = Vec::new();
     if a.balanced_poses > 0 {
         let started = Instant::now();
@@ -289,7 +288,7 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
             balanced: &'a [evaluate::Balanced],
             served: &'a evaluate::Report,
         }
-        let json = Json { report: &report, balanced: &balanced, served: &served };
+        let json = Json { report: &tables.thesis, balanced: &balanced, served: &tables.served };
         write(p, serde_json::to_string_pretty(&json).context("cannot encode the report")?.as_bytes())?;
     }
     Ok(())
