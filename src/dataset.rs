@@ -10,7 +10,11 @@
 //!   (row in `patches.npy`), `pose_success.npy` uint8 `[M]` (1 = positive pose);
 //! - `pose_kind.npy` uint8 `[M]`: how the pose was drawn ([`PoseKind`]: 0 the label's grid,
 //!   1 uniform over the patch, 2 a SPEC §3 positive of the noise-free depth, 3 a hard negative
-//!   beside one).
+//!   beside one);
+//! - `pose_robustness.npy` float32 `[M]`: under the exact rule, the share of the SPEC §3 poses
+//!   within the tolerance of the pose that are positive ([`ExactLabels::robustness`]: 0 for a
+//!   negative pose, 1 where every small position and angle error still grasps); under the
+//!   label rule the pose's class.
 //!
 //! **Label rules** ([`LabelRule`]). On a scene with a noise-free depth (synthetic), the default
 //! [`LabelRule::Exact`] classes *every* pose by exact geometry (`exact`, SPEC §3): positive iff a
@@ -281,6 +285,9 @@ pub struct Sample {
     pub poses: Vec<(f32, f32, f32, u8)>,
     /// How each pose was drawn ([`PoseKind`] as u8), one per pose.
     pub kinds: Vec<u8>,
+    /// Each pose's exact robustness ([`ExactLabels::robustness`]) once the export has classed
+    /// it by exact geometry; empty until then (a label-rule pose's is its class).
+    pub robustness: Vec<f32>,
 }
 
 /// The training samples of one label (SPEC §5): random patches sized from the depth at the
@@ -315,7 +322,17 @@ pub fn label_samples(
             let poses: Vec<_> =
                 all.iter().map(|(p, c)| (p.x as f32, p.y as f32, p.theta as f32, u8::from(*c))).collect();
             let kinds = vec![PoseKind::Grid as u8; poses.len()];
-            Sample { scene, positive, origin: Origin::Label, label: rect, crop, pixels, poses, kinds }
+            Sample {
+                scene,
+                positive,
+                origin: Origin::Label,
+                label: rect,
+                crop,
+                pixels,
+                poses,
+                kinds,
+                robustness: Vec::new(),
+            }
         })
         .collect()
 }
@@ -426,6 +443,7 @@ pub fn centred_samples(
             pixels: patch_pixels(images, &crop, opts.depth_norm),
             poses: Vec::with_capacity(1 + CENTRED_AT_CENTRE + CENTRED_NEAR),
             kinds: Vec::with_capacity(1 + CENTRED_AT_CENTRE + CENTRED_NEAR),
+            robustness: Vec::new(),
         };
         let first = if d.positive {
             PoseKind::Positive
@@ -487,6 +505,7 @@ fn background_patches(
             pixels,
             poses,
             kinds,
+            robustness: Vec::new(),
         });
     }
     out
@@ -540,6 +559,18 @@ pub fn exact_poses(s: &mut Sample, exact: &ExactLabels, max_poses: usize, rng: &
     }
 }
 
+/// Sets `s.robustness` from exact geometry, one per pose (the poses must be classed by it).
+pub fn set_robustness(s: &mut Sample, exact: &ExactLabels) {
+    s.robustness = s
+        .poses
+        .iter()
+        .map(|&(u, v, t, _)| {
+            let (x, y) = s.crop.to_image(u as f64, v as f64);
+            exact.robustness(x, y, t as f64) as f32
+        })
+        .collect();
+}
+
 /// Streams samples into the `.npy` files of one split.
 struct SplitWriter {
     dir: PathBuf,
@@ -552,6 +583,7 @@ struct SplitWriter {
     pose_patch: Vec<i64>,
     pose_success: Vec<u8>,
     pose_kind: Vec<u8>,
+    pose_robustness: Vec<f32>,
 }
 
 /// Bytes reserved for the header of `patches.npy`, rewritten once the count is known.
@@ -591,6 +623,7 @@ impl SplitWriter {
             pose_patch: Vec::new(),
             pose_success: Vec::new(),
             pose_kind: Vec::new(),
+            pose_robustness: Vec::new(),
         })
     }
 
@@ -606,10 +639,11 @@ impl SplitWriter {
             Origin::Centred => 3,
         });
         self.label.extend(s.label.points.iter().flat_map(|p| [p[0] as f32, p[1] as f32]));
-        for &(x, y, t, c) in &s.poses {
+        for (i, &(x, y, t, c)) in s.poses.iter().enumerate() {
             self.poses.extend([x, y, t]);
             self.pose_patch.push(row);
             self.pose_success.push(c);
+            self.pose_robustness.push(s.robustness.get(i).copied().unwrap_or(f32::from(c)));
         }
         self.pose_kind.extend_from_slice(&s.kinds);
         Ok(())
@@ -635,6 +669,7 @@ impl SplitWriter {
         write("pose_patch.npy", "<i8", &[m], le64(&self.pose_patch))?;
         write("pose_success.npy", "|u1", &[m], self.pose_success.clone())?;
         write("pose_kind.npy", "|u1", &[m], self.pose_kind.clone())?;
+        write("pose_robustness.npy", "<f4", &[m], le(&self.pose_robustness))?;
         Ok((p, m))
     }
 }
@@ -720,6 +755,9 @@ fn scene_samples(
                     Rng::new(opts.seed ^ (scene.id as u64).wrapping_mul(0xA24B_AED4_963E_E407) ^ 0xCE47);
                 samples.extend(centred_samples(&images, &exact, scene.fx, scene.id, opts, &mut centred_rng));
             }
+            for s in &mut samples {
+                set_robustness(s, &exact);
+            }
         }
     }
     Ok(samples)
@@ -786,6 +824,7 @@ pub fn export(
         "label_rule": opts.rule,
         "tolerance": opts.tolerance,
         "pose_rule": pose_rule,
+        "pose_robustness": "exact rule: share of the SPEC §3 poses within the tolerance of the pose (integer pixels within the px tolerance x grid angles within the degree tolerance) that are positive; > 0 exactly where pose_success is 1. Label rule: pose_success",
         "pose_kinds": {"0": "label grid", "1": "uniform over the patch", "2": "SPEC §3 positive inside the patch", "3": "hard negative beside a positive (within 6 px, 30 degrees)", "4": "centred patch: at or within 6 px of its centre, uniform angle"},
         "patch_classes": {"0": "negative label", "1": "positive label", "2": "background", "3": "centred on one pose as /classify cuts it"},
         "exact_pose_mix": "exact rule: half the patch's own poses (label grid or uniform), then SPEC §3 positives and hard negatives in turn",

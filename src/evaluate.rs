@@ -125,6 +125,10 @@ pub struct Report {
     /// scores 1 iff SPEC §9's exact rule calls it positive), on the scenes that have one: what a
     /// model that learned exact geometry perfectly would score against SPEC §5's label rule.
     pub exact: Option<(Counts, Counts)>,
+    /// The same with exact robustness as the score ([`ExactLabels::robustness`]: the share of
+    /// the poses within 2 px / 10° that grasp), at each of the thresholds: how much of what the
+    /// label rule rewards is a grasp's tolerance of small errors.
+    pub robust: Option<([Counts; 3], [Counts; 3])>,
 }
 
 impl Report {
@@ -281,12 +285,18 @@ fn tally(s: &Sample, probs: &[f32]) -> [Counts; 3] {
 /// samples' poses to `report.exact`.
 fn tally_exact(exact: &ExactLabels, samples: &[Sample], report: &mut Report) {
     let (pos, neg) = report.exact.get_or_insert_with(Default::default);
+    let (robust_pos, robust_neg) = report.robust.get_or_insert_with(Default::default);
     for s in samples {
         let orientation = s.label.grasp_orientation();
-        let c = if s.positive { &mut *pos } else { &mut *neg };
+        let (c, robust) = if s.positive { (&mut *pos, &mut *robust_pos) } else { (&mut *neg, &mut *robust_neg) };
         for &(u, v, theta, truth) in &s.poses {
             let (x, y) = s.crop.to_image(u as f64, v as f64);
-            c.count(exact.positive(x, y, theta as f64), truth == 1, angle_diff(theta as f64, orientation).to_degrees());
+            let error = angle_diff(theta as f64, orientation).to_degrees();
+            c.count(exact.positive(x, y, theta as f64), truth == 1, error);
+            let r = exact.robustness(x, y, theta as f64);
+            for (c, t) in robust.iter_mut().zip(THRESHOLDS) {
+                c.count(r >= t, truth == 1, error);
+            }
         }
     }
 }
@@ -326,6 +336,18 @@ pub fn format_tables(model: &str, r: &Report) -> String {
             c.fp_error()
         );
     }
+    if let Some((rows, _)) = &r.robust {
+        for (c, t) in rows.iter().zip(THRESHOLDS) {
+            let _ = writeln!(
+                out,
+                "| exact robustness ≥ {t} | {:.1} % | {:.1} % | {:.1} % | {:.1}° |",
+                100.0 * c.precision(),
+                100.0 * c.recall(),
+                100.0 * c.accuracy(),
+                c.fp_error()
+            );
+        }
+    }
     if let Some(v) = thesis {
         let _ = writeln!(
             out,
@@ -345,6 +367,11 @@ pub fn format_tables(model: &str, r: &Report) -> String {
     if let Some((_, c)) = &r.exact {
         let _ = writeln!(out, "| exact geometry | {:.1} % |", 100.0 * c.accuracy());
     }
+    if let Some((_, rows)) = &r.robust {
+        for (c, t) in rows.iter().zip(THRESHOLDS) {
+            let _ = writeln!(out, "| exact robustness ≥ {t} | {:.1} % |", 100.0 * c.accuracy());
+        }
+    }
     if let Some(v) = thesis {
         let _ = writeln!(out, "| thesis 0.9 | {:.0} % |", 100.0 * v[4]);
     }
@@ -352,7 +379,8 @@ pub fn format_tables(model: &str, r: &Report) -> String {
         let _ = writeln!(
             out,
             "\n(exact geometry: a pose scores 1 iff SPEC §3 holds on the noise-free depth within 2 px / 10°, \
-             judged by SPEC §5's label rule as the tables judge the model)"
+             judged by SPEC §5's label rule as the tables judge the model; exact robustness: the share of the \
+             SPEC §3 poses within 2 px / 10° of it that are positive, as its score)"
         );
     }
     out

@@ -165,6 +165,37 @@ impl ExactLabels {
         false
     }
 
+    /// How robust the pose `(x, y, θ)` is: the share of the SPEC §3 poses within the tolerance
+    /// of it (integer pixels within [`Tolerance::px`], grid angles within [`Tolerance::deg`])
+    /// that are positive. 0 for a pose with no positive near it, so never above 0 where
+    /// [`ExactLabels::positive`] is false; 1 where every small position and angle error a robot
+    /// makes still grasps.
+    pub fn robustness(&self, x: f64, y: f64, theta: f64) -> f64 {
+        let window = self.window(theta);
+        let per_pixel: u32 = window.iter().map(|w| w.count_ones()).sum();
+        let r = self.tolerance.px.ceil() as i64;
+        let (cx, cy) = (x.round() as i64, y.round() as i64);
+        let (mut hit, mut all) = (0u32, 0u32);
+        for qy in cy - r..=cy + r {
+            for qx in cx - r..=cx + r {
+                if (qx as f64 - x).hypot(qy as f64 - y) > self.tolerance.px {
+                    continue;
+                }
+                all += per_pixel;
+                if qx < 0 || qy < 0 || qx >= self.width as i64 || qy >= self.height as i64 {
+                    continue;
+                }
+                let i = qy as usize * self.width as usize + qx as usize;
+                if !self.mask[i] {
+                    continue;
+                }
+                let px = &self.bits[i * self.words..(i + 1) * self.words];
+                hit += px.iter().zip(&window).map(|(a, b)| (a & b).count_ones()).sum::<u32>();
+            }
+        }
+        if all == 0 { 0.0 } else { hit as f64 / all as f64 }
+    }
+
     /// Whether a graspable pixel lies within `r` pixels of `(x, y)`.
     pub fn near_graspable(&self, x: f64, y: f64, r: f64) -> bool {
         let k = r.ceil() as i64;
@@ -368,5 +399,49 @@ mod tests {
             }
         }
         assert!(ExactLabels::new(d, &params, Tolerance { px: -1.0, deg: 0.0 }).is_err());
+    }
+
+    /// Robustness is, literally, the share of the SPEC §3 poses within the tolerance that
+    /// `pose_positive` calls positive, and above 0 exactly where the pose is positive.
+    #[test]
+    fn robustness_is_the_share_of_nearby_poses_that_grasp() {
+        let scene =
+            crate::synth::render(4, &crate::synth::SynthParams { width: 320, height: 240, ..Default::default() });
+        let d = &scene.clean_depth;
+        let params = Params { fx: scene.fx, ..Default::default() };
+        let t = Tolerance::default();
+        let labels = ExactLabels::new(d, &params, t).unwrap();
+        let mut rng = Rng::new(5);
+        let (mut sure, mut marginal) = (0, 0);
+        for k in 0..60 {
+            let p = labels.draw_positive(&labels.graspable, &mut rng).unwrap();
+            let (x, y, theta) = if k % 3 == 0 {
+                (p.x, p.y, p.theta)
+            } else {
+                (p.x + rng.range(-3.0, 3.0), p.y + rng.range(-3.0, 3.0), p.theta + rng.range(-0.3, 0.3))
+            };
+            let (mut hit, mut all) = (0, 0);
+            for qy in y.round() as i64 - 2..=y.round() as i64 + 2 {
+                for qx in x.round() as i64 - 2..=x.round() as i64 + 2 {
+                    if (qx as f64 - x).hypot(qy as f64 - y) > t.px {
+                        continue;
+                    }
+                    for &a in params.angles().iter().filter(|&&a| angle_diff(a, theta) <= t.deg.to_radians() + 1e-12) {
+                        all += 1;
+                        let inside = qx >= 0 && qy >= 0 && qx < 320 && qy < 240;
+                        hit += usize::from(inside && pose_positive(d, &params, qx as u32, qy as u32, a));
+                    }
+                }
+            }
+            let r = labels.robustness(x, y, theta);
+            assert!((r - hit as f64 / all as f64).abs() < 1e-9, "({x}, {y}, {theta}): {r} against {hit}/{all}");
+            assert_eq!(r > 0.0, labels.positive(x, y, theta), "({x}, {y}, {theta})");
+            if r >= 0.5 {
+                sure += 1
+            } else if r > 0.0 {
+                marginal += 1
+            }
+        }
+        assert!(sure > 0 && marginal > 0, "{sure} at least half robust, {marginal} less");
     }
 }

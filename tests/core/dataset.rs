@@ -14,6 +14,13 @@ fn index(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("index.json")).unwrap()).unwrap()
 }
 
+/// The data of a `.npy` file (after its header).
+fn npy_body(path: &Path) -> Vec<u8> {
+    let bytes = std::fs::read(path).unwrap();
+    let header = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+    bytes[10 + header..].to_vec()
+}
+
 fn scenes(index: &serde_json::Value, split: &str) -> Vec<i64> {
     index[split]["scenes"].as_array().unwrap().iter().map(|v| v.as_i64().unwrap()).collect()
 }
@@ -60,9 +67,32 @@ fn families_import_into_folders_and_one_can_be_left_out() {
     // Deterministic: the same flags give the same files.
     let again = dir.path().join("again");
     grasplab(&[&["dataset", "--out", &p(&again), "--exclude-folder", "links"][..], &common].concat());
-    for f in ["train/poses.npy", "train/pose_success.npy", "train/pose_kind.npy", "val/patches.npy"] {
+    for f in [
+        "train/poses.npy",
+        "train/pose_success.npy",
+        "train/pose_kind.npy",
+        "train/pose_robustness.npy",
+        "val/patches.npy",
+    ] {
         assert_eq!(std::fs::read(lofo.join(f)).unwrap(), std::fs::read(again.join(f)).unwrap(), "{f}");
     }
+    // Each pose's exact robustness is in [0, 1] and above 0 where (and only where) it is positive.
+    let every = dir.path().join("all");
+    let success: Vec<u8> =
+        ["train", "val"].iter().flat_map(|s| npy_body(&every.join(s).join("pose_success.npy"))).collect();
+    let robust: Vec<f32> = ["train", "val"]
+        .iter()
+        .flat_map(|s| npy_body(&every.join(s).join("pose_robustness.npy")))
+        .collect::<Vec<u8>>()
+        .chunks(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect();
+    assert_eq!(robust.len(), success.len());
+    assert!(robust.iter().all(|r| (0.0..=1.0).contains(r)));
+    // Poses are stored as f32, so one on the tolerance's very edge may fall either side.
+    let disagree = robust.iter().zip(&success).filter(|(r, s)| (**r > 0.0) != (**s == 1)).count();
+    assert!(disagree * 1000 <= success.len(), "{disagree} of {}", success.len());
+    assert!(robust.iter().any(|&r| r >= 0.5) && robust.iter().any(|&r| r > 0.0 && r < 0.5), "{} poses", robust.len());
     // --folders keeps only the named family; a selection of nothing is an error.
     let only = dir.path().join("only");
     grasplab(&[&["dataset", "--out", &p(&only), "--folders", "links"][..], &common].concat());
@@ -90,6 +120,16 @@ fn families_import_into_folders_and_one_can_be_left_out() {
         let (e, model) = (&report["exact"][k], &report[*table][0]);
         assert_eq!(n(e, "tp") + n(e, "fn_"), n(model, "tp") + n(model, "fn_"), "{table}: {e}");
         assert_eq!(n(e, "tn") + n(e, "fp"), n(model, "tn") + n(model, "fp"), "{table}: {e}");
+    }
+    // Exact robustness as the score: the same poses, fewer positives the higher the threshold.
+    assert!(out.contains("| exact robustness ≥ 0.9 |"), "{out}");
+    for k in 0..2 {
+        let rows = report["robust"][k].as_array().unwrap();
+        let total = |c: &serde_json::Value| ["tp", "fp", "tn", "fn_"].map(|f| n(c, f)).iter().sum::<u64>();
+        assert!(rows.iter().all(|c| total(c) == total(&report["exact"][k])), "{rows:?}");
+        let passed: Vec<u64> = rows.iter().map(|c| n(c, "tp") + n(c, "fp")).collect();
+        assert!(passed.windows(2).all(|w| w[0] >= w[1]), "{passed:?}");
+        assert!(passed[0] <= n(&report["exact"][k], "tp") + n(&report["exact"][k], "fp"));
     }
     let counted: u64 = (0..2).flat_map(|k| ["tp", "fp", "tn", "fn_"].map(|c| n(&report["exact"][k], c))).sum();
     assert!(counted > 0, "{}", report["exact"]);

@@ -23,6 +23,10 @@ class Split:
         self.pose_patch = torch.from_numpy(np.load(d / "pose_patch.npy"))
         self.success = torch.from_numpy(np.load(d / "pose_success.npy").astype(np.int64))
         self.patch_class = np.load(d / "patch_class.npy")
+        # Exact robustness per pose (exports before pose_robustness.npy: the class itself).
+        robust_path = d / "pose_robustness.npy"
+        self.robustness = (torch.from_numpy(np.load(robust_path)) if robust_path.exists()
+                           else self.success.float())
         self.positive = torch.nonzero(self.success == 1).flatten()
         self.negative = torch.nonzero(self.success == 0).flatten()
         # How each pose was drawn (exports before pose_kind.npy: all "label grid"); 3 = a hard negative

@@ -9,6 +9,11 @@ The served model (`ServedModel`) takes `patches [P, C, 224, 224]` (values in [0,
 probability `[P, N]`: the trunk runs once per patch, and the first fully connected layer,
 linear in [features; pose], is split into a per-patch and a per-pose part (thesis 3.8);
 batch-norms are folded into the layers before them and the softmax becomes one sigmoid.
+
+With `local=True` the per-pose part also reads the trunk's last map along the pose's closing axis
+(`local_features`): the flattened map alone lets fc1 only add a pose term to a patch term, so a
+pose away from the patch centre is judged by coarse bumps; reading the map where the jaws close
+ties the pose to what lies under it. The trunk still runs once per patch.
 """
 
 import math
@@ -22,6 +27,40 @@ INPUT_SIZE = 224
 GRID = 7
 SIGMA = INPUT_SIZE / GRID
 POSE_FEATURES = 4 + 3 * GRID * GRID
+# Local features (`local=True`): the trunk's last map read at points along the closing axis, in patch
+# pixels from the pose: its centre, halfway to a jaw, and the jaws (a patch is sized so that the stroke
+# spans half its side, SPEC §5). Each point is a Gaussian-weighted mean of the map's cells, sigma one cell.
+LOCAL_OFFSETS = (0.0, 28.0, -28.0, 56.0, -56.0)
+LOCAL_GROUPS = 3  # the centre, the two halfway points averaged, the two jaws averaged: theta and theta + pi agree
+
+
+def local_weights(poses: torch.Tensor, side: int) -> torch.Tensor:
+    """Weights [..., 5, side * side] of the map cells for each point of LOCAL_OFFSETS, each row summing to 1.
+
+    Written over the cell centres as one flat list (as encode_pose's bumps), so the graph needs no reshape.
+    """
+    x, y, t = poses[..., 0:1], poses[..., 1:2], poses[..., 2:3]
+    d = torch.tensor(LOCAL_OFFSETS, dtype=poses.dtype)
+    px = (x + d * torch.cos(t)).unsqueeze(-1)  # [..., 5, 1]
+    py = (y + d * torch.sin(t)).unsqueeze(-1)
+    cell = INPUT_SIZE / side
+    centres = (torch.arange(side, dtype=poses.dtype) + 0.5) * cell
+    cx = centres.repeat(side)
+    cy = centres.repeat_interleave(side)
+    dx, dy = px - cx, py - cy  # [..., 5, side * side]
+    w = torch.exp((dx * dx + dy * dy) * (-0.5 / (cell * cell)))
+    return w / (w.sum(dim=-1, keepdim=True) + 1e-6)
+
+
+def local_features(fmap: torch.Tensor, poses: torch.Tensor) -> torch.Tensor:
+    """The map [B, C, S, S] read along each pose's axis: poses [B, K, 3] -> [B, K, 3 C]."""
+    side = fmap.shape[-1]
+    cells = fmap.flatten(2).transpose(1, 2).unsqueeze(1)  # [B, 1, S*S, C]
+    read = torch.matmul(local_weights(poses, side), cells)  # [B, K, 5, C]
+    centre = read[:, :, 0]
+    half = 0.5 * (read[:, :, 1] + read[:, :, 2])
+    jaws = 0.5 * (read[:, :, 3] + read[:, :, 4])
+    return torch.cat([centre, half, jaws], dim=-1)
 
 
 def encode_pose(poses: torch.Tensor) -> torch.Tensor:
@@ -51,10 +90,11 @@ def conv_block(cin: int, cout: int, k: int, stride: int = 1) -> nn.Sequential:
 class GraspNet(nn.Module):
     """The classifier as trained: one pose per patch."""
 
-    def __init__(self, channels: int, widths=(8, 16, 16, 16, 16), hidden: int = 64):
+    def __init__(self, channels: int, widths=(8, 16, 16, 16, 16), hidden: int = 64, local: bool = False):
         super().__init__()
         c1, c2, c3, c4, c5 = widths
         self.channels = channels
+        self.local = local
         self.widths = list(widths)
         self.hidden = hidden
         self.trunk = nn.Sequential(
@@ -69,7 +109,9 @@ class GraspNet(nn.Module):
         )
         side = INPUT_SIZE // 2 // 2 // 2 // 2
         self.features = c5 * side * side
-        self.fc1 = nn.Linear(self.features + POSE_FEATURES, hidden)
+        self.local_width = LOCAL_GROUPS * c5 if local else 0
+        # Inputs: [flattened map; encoded pose; local features], the per-pose part after the map.
+        self.fc1 = nn.Linear(self.features + POSE_FEATURES + self.local_width, hidden)
         self.bn1 = nn.BatchNorm1d(hidden)
         self.fc2 = nn.Linear(hidden, hidden)
         self.bn2 = nn.BatchNorm1d(hidden)
@@ -79,22 +121,38 @@ class GraspNet(nn.Module):
     def trunk_features(self, patches: torch.Tensor) -> torch.Tensor:
         return self.trunk(patches / 255.0).flatten(1)
 
+    def per_pose(self, fmap: torch.Tensor, poses: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+        """fc1's per-pose part [B, K, H] for poses [B, K, 3] on the trunk's maps, with fc1's weights `w`."""
+        out = encode_pose(poses) @ w[:, self.features : self.features + POSE_FEATURES].T
+        if self.local:
+            out = out + local_features(fmap, poses) @ w[:, self.features + POSE_FEATURES :].T
+        return out
+
     def forward(self, patches: torch.Tensor, poses: torch.Tensor) -> torch.Tensor:
         """Logits [B, 2] for patches [B, C, 224, 224] and poses [B, 3]."""
-        f = self.trunk_features(patches)
-        h = torch.relu(self.bn1(self.fc1(torch.cat([f, encode_pose(poses)], dim=1))))
-        h = self.drop(torch.relu(self.bn2(self.fc2(h))))
-        return self.fc3(h)
+        return self.forward_many(patches, poses.unsqueeze(1)).squeeze(1)
+
+    def with_local(self) -> "GraspNet":
+        """The same network with local features added, computing the same function until trained: their
+        columns of fc1 start at zero."""
+        net = GraspNet(self.channels, widths=tuple(self.widths), hidden=self.hidden, local=True)
+        state = self.state_dict()
+        w = torch.zeros_like(net.fc1.weight)
+        w[:, : state["fc1.weight"].shape[1]] = state["fc1.weight"]
+        state["fc1.weight"] = w
+        net.load_state_dict(state)
+        return net.train(self.training)
 
     def forward_many(self, patches: torch.Tensor, poses: torch.Tensor) -> torch.Tensor:
         """Logits [B, K, 2] for patches [B, C, 224, 224] and K poses each [B, K, 3]: the trunk once per patch.
 
         The same function as `forward` on every (patch, pose) pair; batch-norm sees all B*K pairs.
         """
-        f = self.trunk_features(patches)
+        fmap = self.trunk(patches / 255.0)
+        f = fmap.flatten(1)
         w = self.fc1.weight
         per_patch = f @ w[:, : self.features].T + self.fc1.bias  # [B, H]
-        per_pose = encode_pose(poses) @ w[:, self.features :].T  # [B, K, H]
+        per_pose = self.per_pose(fmap, poses, w)  # [B, K, H]
         b, k = poses.shape[0], poses.shape[1]
         z = (per_patch.unsqueeze(1) + per_pose).reshape(b * k, -1)
         h = torch.relu(self.bn1(z))
@@ -121,11 +179,12 @@ class ServedModel(nn.Module):
 
     def forward(self, patches: torch.Tensor, poses: torch.Tensor) -> torch.Tensor:
         net = self.net
-        f = net.trunk_features(patches)  # [P, F]
+        fmap = net.trunk(patches / 255.0)
+        f = fmap.flatten(1)  # [P, F]
         s1, b1 = _bn_affine(net.bn1)
-        w1 = net.fc1.weight * s1.unsqueeze(1)  # [H, F + pose features]
+        w1 = net.fc1.weight * s1.unsqueeze(1)  # [H, F + pose features (+ local features)]
         per_patch = f @ w1[:, : net.features].T + (net.fc1.bias * s1 + b1)  # [P, H]
-        per_pose = encode_pose(poses) @ w1[:, net.features :].T  # [P, N, H]
+        per_pose = net.per_pose(fmap, poses, w1)  # [P, N, H]
         h = torch.relu(per_patch.unsqueeze(1) + per_pose)
         s2, b2 = _bn_affine(net.bn2)
         h = torch.relu(h @ (net.fc2.weight * s2.unsqueeze(1)).T + (net.fc2.bias * s2 + b2))
@@ -153,11 +212,12 @@ def rotate(patches: torch.Tensor, poses: torch.Tensor, k: int):
 
 def save_checkpoint(net: GraspNet, path) -> None:
     """Weights and shape of a network, for reloading in PyTorch."""
-    torch.save({"channels": net.channels, "widths": net.widths, "hidden": net.hidden, "state": net.state_dict()}, path)
+    torch.save({"channels": net.channels, "widths": net.widths, "hidden": net.hidden, "local": net.local,
+                "state": net.state_dict()}, path)
 
 
 def load_checkpoint(path) -> GraspNet:
     ck = torch.load(path, weights_only=True)
-    net = GraspNet(ck["channels"], widths=tuple(ck["widths"]), hidden=ck["hidden"])
+    net = GraspNet(ck["channels"], widths=tuple(ck["widths"]), hidden=ck["hidden"], local=ck.get("local", False))
     net.load_state_dict(ck["state"])
     return net.eval()

@@ -19,6 +19,23 @@ from .data import Split, balanced_batch, read_index
 from .model import GraspNet, ServedModel, load_checkpoint, rotate, save_checkpoint
 
 
+# Robustness at which a graded positive's target reaches 1 (--graded-floor).
+GRADED_FULL = 0.6
+
+
+def graded_target(success: torch.Tensor, robustness: torch.Tensor, floor: float) -> torch.Tensor:
+    """The success probability a pose is trained towards: 0 for a negative; for a positive, `floor` rising
+    linearly with its exact robustness to 1 at GRADED_FULL (floor 0: every positive 1, the plain classes).
+
+    A positive's score then says how many of the small position and angle errors around it still grasp: every
+    positive stays above 0.5 when the floor is, and only robust ones pass a high threshold.
+    """
+    if floor <= 0:
+        return success.float()
+    rise = torch.clamp(robustness / GRADED_FULL, max=1.0)
+    return torch.where(success == 1, floor + (1 - floor) * rise, torch.zeros_like(rise))
+
+
 def metrics(prob: np.ndarray, truth: np.ndarray, threshold: float) -> dict:
     pred = prob >= threshold
     tp = int(np.sum(pred & (truth == 1)))
@@ -82,6 +99,9 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--widths", default="8,16,16,16,16")
     ap.add_argument("--hidden", type=int, default=64)
+    ap.add_argument("--local", action="store_true",
+                    help="add local features (the trunk's last map read along each pose's closing axis) to fc1's "
+                         "per-pose part; a resumed network without them gets them, starting at zero weight")
     ap.add_argument("--extra-poses", type=int, default=15,
                     help="further poses of each sampled patch in the loss (coin-flip balanced); 0 = the thesis's one pose")
     ap.add_argument("--lr-min", type=float, default=5e-5, help="cosine decay of the learning rate down to this")
@@ -92,6 +112,9 @@ def main(argv=None):
     ap.add_argument("--centred-share", type=float, default=0.5,
                     help="share of each batch drawn from the poses of centred patches (patch_class 3: cut around one "
                          "pose as /classify cuts it), where the export has them")
+    ap.add_argument("--graded-floor", type=float, default=0.0,
+                    help="train a positive pose towards FLOOR + (1 - FLOOR) * min(1, robustness / 0.6) instead of 1, "
+                         "its exact robustness from pose_robustness.npy (0: plain classes)")
     ap.add_argument("--resume", type=Path,
                     help="continue from NAME.pt; steps count on from its log NAME.log.jsonl, the Adam state comes from "
                          "NAME.opt.pt when there is one (a periodic checkpoint), else restarts")
@@ -108,17 +131,21 @@ def main(argv=None):
     val = Split(args.data, "val", args.channels)
     print(f"train: {train.summary()}\nval: {val.summary()}", flush=True)
     channels = train.patches.shape[1]
-    net = GraspNet(channels, widths=tuple(int(w) for w in args.widths.split(",")), hidden=args.hidden)
+    net = GraspNet(channels, widths=tuple(int(w) for w in args.widths.split(",")), hidden=args.hidden, local=args.local)
     first_step, history_before, seconds_before = 1, [], 0.0
     if args.resume:
         net = load_checkpoint(args.resume).train()
+        if args.local and not net.local:
+            net = net.with_local()
         old_log = args.resume.with_suffix(".log.jsonl")
         history_before = [json.loads(line) for line in old_log.read_text().splitlines() if line.strip()]
         first_step = history_before[-1]["step"] + 1
         seconds_before = history_before[-1]["seconds"]
     opt = torch.optim.Adam(net.parameters(), lr=args.lr, betas=(0.9, 0.999), eps=1e-8)
     resumed_adam = False
-    if args.resume and args.resume.with_suffix(".opt.pt").exists():
+    # Adam's state belongs to the parameters it was saved with; a network that just gained local features
+    # has a wider fc1, so it restarts.
+    if args.resume and args.resume.with_suffix(".opt.pt").exists() and not (args.local and not load_checkpoint(args.resume).local):
         opt.load_state_dict(torch.load(args.resume.with_suffix(".opt.pt"), weights_only=True))
         resumed_adam = True
     # A positive weight w moves the loss optimum from p to w·p / (w·p + 1 − p): the same ranking, surer positives.
@@ -148,7 +175,7 @@ def main(argv=None):
         all_idx = torch.cat([idx.unsqueeze(1), extra], dim=1)  # [B, 1 + K]
         patches = train.patches[train.pose_patch[idx]].float()
         poses = train.poses[all_idx]  # [B, 1 + K, 3]
-        target = train.success[all_idx]
+        target = graded_target(train.success[all_idx], train.robustness[all_idx], args.graded_floor)
         kk = poses.shape[1]
         k = torch.randint(4, (len(idx),), generator=gen)
         for r in range(1, 4):
@@ -157,7 +184,8 @@ def main(argv=None):
                 rp, rq = rotate(patches[sel], poses[sel].reshape(-1, 3), r)
                 patches[sel] = rp
                 poses[sel] = rq.reshape(len(sel), kk, 3)
-        loss = loss_fn(net.forward_many(patches, poses).reshape(-1, 2), target.reshape(-1))
+        t = target.reshape(-1)
+        loss = loss_fn(net.forward_many(patches, poses).reshape(-1, 2), torch.stack([1 - t, t], dim=1))
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -198,7 +226,10 @@ def main(argv=None):
         "normalisation": index["normalisation"],
         "depth_normalisation": index.get("depth_normalisation", "min-max"),
         "pose_encoding": "inside the model: x/224 - 0.5, y/224 - 0.5, cos 2theta, sin 2theta, and 49 Gaussian bumps b_k(x, y) on a 7x7 grid (sigma 32 px) with b_k, b_k cos 2theta, b_k sin 2theta",
-        "architecture": {"trunk_widths": net.widths, "hidden": net.hidden, "spec": "SPEC §6"},
+        "architecture": {"trunk_widths": net.widths, "hidden": net.hidden, "spec": "SPEC §6",
+                         "local_features": ("the trunk's last map (14 x 14 cells) read at 0, +-28 and +-56 patch pixels "
+                                            "along the closing axis (Gaussian weights, sigma one cell), the +- pairs "
+                                            "averaged, into fc1's per-pose part") if net.local else None},
         "gripper": index["gripper"],
         "patch_sizing": "side = fx * 2 * stroke / z at the pose centre (SPEC §5), fx from the scene",
         "data": {
@@ -219,7 +250,9 @@ def main(argv=None):
                         % (first_step, "restored" if resumed_adam else "restarted")) if args.resume else None,
             "batch": args.batch,
             "optimiser": f"Adam lr {args.lr} with cosine decay to {args.lr_min}, betas 0.9/0.999, eps 1e-8",
-            "loss": f"cross-entropy, positive class weight {args.pos_weight}",
+            "loss": f"cross-entropy, positive class weight {args.pos_weight}"
+            + (f"; a positive's target {args.graded_floor} + {1 - args.graded_floor:.2g} * min(1, robustness / "
+               f"{GRADED_FULL}), its exact robustness (pose_robustness.npy)" if args.graded_floor > 0 else ""),
             "sampler": "coin flip per sample for the class, random rotation by k*pi/2; "
             f"{args.extra_poses} further coin-flip poses of each sampled patch share its trunk run; "
             f"{args.centred_share:.0%} of each batch from the poses of centred patches (where the export has them); "

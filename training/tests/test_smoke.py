@@ -14,7 +14,7 @@ import torch
 
 from grasplab_train import train
 from grasplab_train.data import Split, balanced_batch
-from grasplab_train.model import GraspNet, ServedModel, load_checkpoint, rotate
+from grasplab_train.model import GraspNet, ServedModel, load_checkpoint, local_features, rotate
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(os.environ.get("GRASPLAB_BIN", ROOT / "target" / "debug" / "grasplab"))
@@ -35,6 +35,9 @@ def test_two_steps_export_and_tract_agree(tmp_path):
     assert np.sum(split.patch_class == 3) > 0 and len(split.centred_first) == np.sum(split.patch_class == 3)
     batch = balanced_batch(split, 40, torch.Generator().manual_seed(0), centred_share=0.5)
     assert int(np.sum(split.patch_class[split.pose_patch[batch[:20]].numpy()] == 3)) == 20
+    # Each pose's exact robustness comes with it: above 0 where the pose is positive.
+    positive = split.success == 1
+    assert torch.all((split.robustness > 0) == positive) and torch.any(split.robustness[positive] < 1)
 
     out = tmp_path / "model" / "tiny"
     train.main(["--data", str(tmp_path / "ds"), "--channels", "ir,depth", "--out", str(out), "--steps", "2",
@@ -79,6 +82,29 @@ def test_two_steps_export_and_tract_agree(tmp_path):
     card = json.loads(resumed.with_suffix(".json").read_text())
     assert "Adam state restored" in card["training"]["resumed"] and card["depth_normalisation"] == "relative-40mm"
 
+    # Graded targets and local features: a finished network resumed gains them, trains, says so in its card,
+    # and tract runs the wider graph as PyTorch does.
+    graded = tmp_path / "model" / "graded"
+    train.main(small + ["--out", str(graded), "--steps", "1", "--graded-floor", "0.7", "--local",
+                        "--resume", str(resumed.with_suffix(".pt"))])
+    card = json.loads(graded.with_suffix(".json").read_text())
+    assert "robustness" in card["training"]["loss"] and card["architecture"]["local_features"]
+    assert load_checkpoint(graded.with_suffix(".pt")).local
+    one = patches[:, 1:2].copy()
+    np.save(tmp_path / "patches1.npy", one)
+    run("score-npy", "--model", graded.with_suffix(".onnx"), "--patches", tmp_path / "patches1.npy",
+        "--poses", tmp_path / "poses.npy", "--out", tmp_path / "scores1.npy")
+    torch_scores = reference_scores(graded.with_suffix(".onnx"), one, poses)
+    assert np.max(np.abs(torch_scores - np.load(tmp_path / "scores1.npy"))) < 1e-4
+
+
+def test_graded_target_rises_with_robustness_from_the_floor():
+    success = torch.tensor([0, 1, 1, 1, 1])
+    robust = torch.tensor([0.0, 0.01, 0.3, 0.6, 0.9])
+    t = train.graded_target(success, robust, 0.7)
+    assert torch.allclose(t, torch.tensor([0.0, 0.7 + 0.3 * 0.01 / 0.6, 0.85, 1.0, 1.0]))
+    assert torch.equal(train.graded_target(success, robust, 0.0), success.float())
+
 
 def reference_scores(onnx_path, patches, poses):
     """PyTorch's scores for the exported model, from the weights saved beside the ONNX."""
@@ -102,12 +128,37 @@ def test_rotation_moves_pixels_and_poses_together():
 
 def test_served_model_equals_one_pose_at_a_time():
     torch.manual_seed(0)
-    net = GraspNet(1).eval()
     patches = torch.rand(2, 1, 224, 224) * 255
     poses = torch.rand(2, 7, 3) * torch.tensor([223.0, 223.0, np.pi])
+    for local in (False, True):
+        net = GraspNet(1, local=local).eval()
+        with torch.no_grad():
+            if local:
+                net.fc1.weight[:, -net.local_width:] = torch.randn(net.hidden, net.local_width)
+            batched = ServedModel(net)(patches, poses)
+            for i in range(2):
+                for j in range(7):
+                    logits = net(patches[i : i + 1], poses[i, j : j + 1])
+                    assert abs(float(torch.softmax(logits, 1)[0, 1]) - float(batched[i, j])) < 1e-5
+
+
+def test_local_features_start_as_the_same_function_and_read_along_the_axis():
+    torch.manual_seed(1)
+    net = GraspNet(1).eval()
+    wide = net.with_local().eval()
+    patches = torch.rand(2, 1, 224, 224) * 255
+    poses = torch.rand(2, 5, 3) * torch.tensor([223.0, 223.0, np.pi])
     with torch.no_grad():
-        batched = ServedModel(net)(patches, poses)
-        for i in range(2):
-            for j in range(7):
-                logits = net(patches[i : i + 1], poses[i, j : j + 1])
-                assert abs(float(torch.softmax(logits, 1)[0, 1]) - float(batched[i, j])) < 1e-5
+        assert torch.equal(ServedModel(net)(patches, poses), ServedModel(wide)(patches, poses))
+    # A map that is 1 in one cell: the centre reads it at that cell, the jaws 56 px along the axis.
+    fmap = torch.zeros(1, 1, 14, 14)
+    fmap[0, 0, 7, 10] = 1.0  # cell centre (168, 120)
+    at = local_features(fmap, torch.tensor([[[168.0, 120.0, 0.0]]]))[0, 0]
+    beside = local_features(fmap, torch.tensor([[[112.0, 120.0, 0.0]]]))[0, 0]
+    across = local_features(fmap, torch.tensor([[[112.0, 120.0, np.pi / 2]]]))[0, 0]
+    assert at[0] > 0.1 and at[2] < 0.01  # one cell of a sigma-one-cell Gaussian: 1 / 2 pi
+    assert beside[2] > 0.05 and beside[0] < 0.01  # one jaw of the two averaged
+    assert across[2] < 0.01
+    # theta and theta + pi read the same.
+    flipped = local_features(fmap, torch.tensor([[[112.0, 120.0, np.pi]]]))[0, 0]
+    assert torch.allclose(beside, flipped, atol=1e-6)
