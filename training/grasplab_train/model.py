@@ -34,33 +34,34 @@ LOCAL_OFFSETS = (0.0, 28.0, -28.0, 56.0, -56.0)
 LOCAL_GROUPS = 3  # the centre, the two halfway points averaged, the two jaws averaged: theta and theta + pi agree
 
 
-def local_weights(poses: torch.Tensor, side: int) -> torch.Tensor:
-    """Weights [..., 5, side * side] of the map cells for each point of LOCAL_OFFSETS, each row summing to 1.
+def local_weights(poses: torch.Tensor, side: int) -> list:
+    """Cell weights [B, side * side, K] for poses [B, K, 3], one tensor per group of LOCAL_OFFSETS (the centre,
+    the halfway pair, the jaw pair): each point's Gaussian weights sum to 1 over the cells, a pair's are averaged.
 
-    Written over the cell centres as one flat list (as encode_pose's bumps), so the graph needs no reshape.
+    Written over the cell centres as one flat list (as encode_pose's bumps), so the graph needs no reshape;
+    cells run down and poses across, so that reading the map is one plain matrix product per group with the
+    map's channels as its short side (the shape tract multiplies fastest).
     """
-    x, y, t = poses[..., 0:1], poses[..., 1:2], poses[..., 2:3]
-    d = torch.tensor(LOCAL_OFFSETS, dtype=poses.dtype)
-    px = (x + d * torch.cos(t)).unsqueeze(-1)  # [..., 5, 1]
-    py = (y + d * torch.sin(t)).unsqueeze(-1)
+    x, y, t = poses[:, None, :, 0], poses[:, None, :, 1], poses[:, None, :, 2]  # [B, 1, K]
+    c, s = torch.cos(t), torch.sin(t)
     cell = INPUT_SIZE / side
     centres = (torch.arange(side, dtype=poses.dtype) + 0.5) * cell
-    cx = centres.repeat(side)
-    cy = centres.repeat_interleave(side)
-    dx, dy = px - cx, py - cy  # [..., 5, side * side]
-    w = torch.exp((dx * dx + dy * dy) * (-0.5 / (cell * cell)))
-    return w / (w.sum(dim=-1, keepdim=True) + 1e-6)
+    cx = centres.repeat(side).unsqueeze(-1)  # [S*S, 1]
+    cy = centres.repeat_interleave(side).unsqueeze(-1)
+
+    def point(d: float) -> torch.Tensor:
+        dx, dy = x + d * c - cx, y + d * s - cy  # [B, S*S, K]
+        w = torch.exp((dx * dx + dy * dy) * (-0.5 / (cell * cell)))
+        return w / (w.sum(dim=1, keepdim=True) + 1e-6)
+
+    centre, half, _, jaw, _ = LOCAL_OFFSETS
+    return [point(centre), 0.5 * (point(half) + point(-half)), 0.5 * (point(jaw) + point(-jaw))]
 
 
 def local_features(fmap: torch.Tensor, poses: torch.Tensor) -> torch.Tensor:
-    """The map [B, C, S, S] read along each pose's axis: poses [B, K, 3] -> [B, K, 3 C]."""
-    side = fmap.shape[-1]
-    cells = fmap.flatten(2).transpose(1, 2).unsqueeze(1)  # [B, 1, S*S, C]
-    read = torch.matmul(local_weights(poses, side), cells)  # [B, K, 5, C]
-    centre = read[:, :, 0]
-    half = 0.5 * (read[:, :, 1] + read[:, :, 2])
-    jaws = 0.5 * (read[:, :, 3] + read[:, :, 4])
-    return torch.cat([centre, half, jaws], dim=-1)
+    """The map [B, C, S, S] read along each pose's axis: poses [B, K, 3] -> [B, 3 C, K] (centre, halfway, jaws)."""
+    channels = fmap.flatten(2)  # [B, C, S*S]
+    return torch.cat([torch.matmul(channels, w) for w in local_weights(poses, fmap.shape[-1])], dim=1)
 
 
 def encode_pose(poses: torch.Tensor) -> torch.Tensor:
@@ -125,7 +126,8 @@ class GraspNet(nn.Module):
         """fc1's per-pose part [B, K, H] for poses [B, K, 3] on the trunk's maps, with fc1's weights `w`."""
         out = encode_pose(poses) @ w[:, self.features : self.features + POSE_FEATURES].T
         if self.local:
-            out = out + local_features(fmap, poses) @ w[:, self.features + POSE_FEATURES :].T
+            local = w[:, self.features + POSE_FEATURES :] @ local_features(fmap, poses)  # [B, H, K]
+            out = out + local.transpose(1, 2)
         return out
 
     def forward(self, patches: torch.Tensor, poses: torch.Tensor) -> torch.Tensor:

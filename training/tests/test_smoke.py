@@ -153,12 +153,12 @@ def test_local_features_start_as_the_same_function_and_read_along_the_axis():
     # A map that is 1 in one cell: the centre reads it at that cell, the jaws 56 px along the axis.
     fmap = torch.zeros(1, 1, 14, 14)
     fmap[0, 0, 7, 10] = 1.0  # cell centre (168, 120)
-    at = local_features(fmap, torch.tensor([[[168.0, 120.0, 0.0]]]))[0, 0]
-    beside = local_features(fmap, torch.tensor([[[112.0, 120.0, 0.0]]]))[0, 0]
-    across = local_features(fmap, torch.tensor([[[112.0, 120.0, np.pi / 2]]]))[0, 0]
+    at = local_features(fmap, torch.tensor([[[168.0, 120.0, 0.0]]]))[0, :, 0]
+    beside = local_features(fmap, torch.tensor([[[112.0, 120.0, 0.0]]]))[0, :, 0]
+    across = local_features(fmap, torch.tensor([[[112.0, 120.0, np.pi / 2]]]))[0, :, 0]
     assert at[0] > 0.1 and at[2] < 0.01  # one cell of a sigma-one-cell Gaussian: 1 / 2 pi
     assert beside[2] > 0.05 and beside[0] < 0.01  # one jaw of the two averaged
     assert across[2] < 0.01
     # theta and theta + pi read the same.
-    flipped = local_features(fmap, torch.tensor([[[112.0, 120.0, np.pi]]]))[0, 0]
+    flipped = local_features(fmap, torch.tensor([[[112.0, 120.0, np.pi]]]))[0, :, 0]
     assert torch.allclose(beside, flipped, atol=1e-6)
