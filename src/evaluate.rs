@@ -281,8 +281,8 @@ fn tally(s: &Sample, probs: &[f32]) -> [Counts; 3] {
     })
 }
 
-/// Adds exact geometry as a classifier (`exact`, the noise-free depth's exact rule) on the
-/// samples' poses to `report.exact`.
+/// Adds exact geometry as a classifier (`exact`, the noise-free depth's exact rule) and exact
+/// robustness as a score on the samples' poses to `report.exact` and `report.robust`.
 fn tally_exact(exact: &ExactLabels, samples: &[Sample], report: &mut Report) {
     let (pos, neg) = report.exact.get_or_insert_with(Default::default);
     let (robust_pos, robust_neg) = report.robust.get_or_insert_with(Default::default);
@@ -292,8 +292,9 @@ fn tally_exact(exact: &ExactLabels, samples: &[Sample], report: &mut Report) {
         for &(u, v, theta, truth) in &s.poses {
             let (x, y) = s.crop.to_image(u as f64, v as f64);
             let error = angle_diff(theta as f64, orientation).to_degrees();
-            c.count(exact.positive(x, y, theta as f64), truth == 1, error);
+            // Positive under the exact rule exactly where some pose within its tolerance grasps.
             let r = exact.robustness(x, y, theta as f64);
+            c.count(r > 0.0, truth == 1, error);
             for (c, t) in robust.iter_mut().zip(THRESHOLDS) {
                 c.count(r >= t, truth == 1, error);
             }
@@ -312,41 +313,30 @@ pub fn format_tables(model: &str, r: &Report) -> String {
         r.patches.0,
         r.patches.1
     );
+    // The rows of both tables: the model at each threshold, then exact geometry's, then exact
+    // robustness's at each threshold; Table 3.1 reads the first of each pair of counts, 3.2 the second.
+    let mut rows: Vec<(String, &Counts, &Counts)> =
+        THRESHOLDS.iter().zip(r.positive.iter().zip(&r.negative)).map(|(t, (p, n))| (t.to_string(), p, n)).collect();
+    if let Some((p, n)) = &r.exact {
+        rows.push(("exact geometry".into(), p, n));
+    }
+    if let Some((p, n)) = &r.robust {
+        rows.extend(
+            THRESHOLDS.iter().zip(p.iter().zip(n)).map(|(t, (p, n))| (format!("exact robustness ≥ {t}"), p, n)),
+        );
+    }
     let _ = writeln!(out, "\nTable 3.1 — poses of positive labels");
     let _ = writeln!(out, "| threshold | precision | recall | accuracy | FP orientation error |");
     let _ = writeln!(out, "|---|---|---|---|---|");
-    for (k, t) in THRESHOLDS.iter().enumerate() {
-        let c = &r.positive[k];
+    for (name, c, _) in &rows {
         let _ = writeln!(
             out,
-            "| {t} | {:.1} % | {:.1} % | {:.1} % | {:.1}° |",
+            "| {name} | {:.1} % | {:.1} % | {:.1} % | {:.1}° |",
             100.0 * c.precision(),
             100.0 * c.recall(),
             100.0 * c.accuracy(),
             c.fp_error()
         );
-    }
-    if let Some((c, _)) = &r.exact {
-        let _ = writeln!(
-            out,
-            "| exact geometry | {:.1} % | {:.1} % | {:.1} % | {:.1}° |",
-            100.0 * c.precision(),
-            100.0 * c.recall(),
-            100.0 * c.accuracy(),
-            c.fp_error()
-        );
-    }
-    if let Some((rows, _)) = &r.robust {
-        for (c, t) in rows.iter().zip(THRESHOLDS) {
-            let _ = writeln!(
-                out,
-                "| exact robustness ≥ {t} | {:.1} % | {:.1} % | {:.1} % | {:.1}° |",
-                100.0 * c.precision(),
-                100.0 * c.recall(),
-                100.0 * c.accuracy(),
-                c.fp_error()
-            );
-        }
     }
     if let Some(v) = thesis {
         let _ = writeln!(
@@ -361,16 +351,8 @@ pub fn format_tables(model: &str, r: &Report) -> String {
     let _ = writeln!(out, "\nTable 3.2 — poses of negative labels");
     let _ = writeln!(out, "| threshold | accuracy |");
     let _ = writeln!(out, "|---|---|");
-    for (k, t) in THRESHOLDS.iter().enumerate() {
-        let _ = writeln!(out, "| {t} | {:.1} % |", 100.0 * r.negative[k].accuracy());
-    }
-    if let Some((_, c)) = &r.exact {
-        let _ = writeln!(out, "| exact geometry | {:.1} % |", 100.0 * c.accuracy());
-    }
-    if let Some((_, rows)) = &r.robust {
-        for (c, t) in rows.iter().zip(THRESHOLDS) {
-            let _ = writeln!(out, "| exact robustness ≥ {t} | {:.1} % |", 100.0 * c.accuracy());
-        }
+    for (name, _, c) in &rows {
+        let _ = writeln!(out, "| {name} | {:.1} % |", 100.0 * c.accuracy());
     }
     if let Some(v) = thesis {
         let _ = writeln!(out, "| thesis 0.9 | {:.0} % |", 100.0 * v[4]);

@@ -139,30 +139,27 @@ impl ExactLabels {
         w
     }
 
+    /// The angle bits of each integer pixel within [`Tolerance::px`] of `(x, y)`: `None` for
+    /// one outside the image or without a positive angle.
+    fn near_bits(&self, x: f64, y: f64) -> impl Iterator<Item = Option<&[u64]>> + '_ {
+        let (r, px) = (self.tolerance.px.ceil() as i64, self.tolerance.px);
+        let (cx, cy) = (x.round() as i64, y.round() as i64);
+        (cy - r..=cy + r)
+            .flat_map(move |qy| (cx - r..=cx + r).map(move |qx| (qx, qy)))
+            .filter(move |&(qx, qy)| (qx as f64 - x).hypot(qy as f64 - y) <= px)
+            .map(move |(qx, qy)| {
+                if qx < 0 || qy < 0 || qx >= self.width as i64 || qy >= self.height as i64 {
+                    return None;
+                }
+                let i = qy as usize * self.width as usize + qx as usize;
+                self.mask[i].then(|| &self.bits[i * self.words..(i + 1) * self.words])
+            })
+    }
+
     /// The class of the pose `(x, y, θ)` in image pixels (module docs).
     pub fn positive(&self, x: f64, y: f64, theta: f64) -> bool {
         let window = self.window(theta);
-        let r = self.tolerance.px.ceil() as i64;
-        let (cx, cy) = (x.round() as i64, y.round() as i64);
-        for qy in cy - r..=cy + r {
-            for qx in cx - r..=cx + r {
-                if qx < 0 || qy < 0 || qx >= self.width as i64 || qy >= self.height as i64 {
-                    continue;
-                }
-                if (qx as f64 - x).hypot(qy as f64 - y) > self.tolerance.px {
-                    continue;
-                }
-                let i = qy as usize * self.width as usize + qx as usize;
-                if !self.mask[i] {
-                    continue;
-                }
-                let px = &self.bits[i * self.words..(i + 1) * self.words];
-                if px.iter().zip(&window).any(|(a, b)| a & b != 0) {
-                    return true;
-                }
-            }
-        }
-        false
+        self.near_bits(x, y).flatten().any(|px| px.iter().zip(&window).any(|(a, b)| a & b != 0))
     }
 
     /// How robust the pose `(x, y, θ)` is: the share of the SPEC §3 poses within the tolerance
@@ -173,23 +170,10 @@ impl ExactLabels {
     pub fn robustness(&self, x: f64, y: f64, theta: f64) -> f64 {
         let window = self.window(theta);
         let per_pixel: u32 = window.iter().map(|w| w.count_ones()).sum();
-        let r = self.tolerance.px.ceil() as i64;
-        let (cx, cy) = (x.round() as i64, y.round() as i64);
         let (mut hit, mut all) = (0u32, 0u32);
-        for qy in cy - r..=cy + r {
-            for qx in cx - r..=cx + r {
-                if (qx as f64 - x).hypot(qy as f64 - y) > self.tolerance.px {
-                    continue;
-                }
-                all += per_pixel;
-                if qx < 0 || qy < 0 || qx >= self.width as i64 || qy >= self.height as i64 {
-                    continue;
-                }
-                let i = qy as usize * self.width as usize + qx as usize;
-                if !self.mask[i] {
-                    continue;
-                }
-                let px = &self.bits[i * self.words..(i + 1) * self.words];
+        for bits in self.near_bits(x, y) {
+            all += per_pixel;
+            if let Some(px) = bits {
                 hit += px.iter().zip(&window).map(|(a, b)| (a & b).count_ones()).sum::<u32>();
             }
         }
@@ -348,30 +332,45 @@ mod tests {
         assert_eq!(drawn, labels.balanced_poses(50, 40, &mut Rng::new(3)), "seeded");
     }
 
+    /// The SPEC §3 poses within the tolerance of `(x, y, θ)`, literally: every integer pixel
+    /// within `t.px` (those left or above the image as `None`) times every grid angle within `t.deg`.
+    fn nearby(
+        params: &Params,
+        t: Tolerance,
+        x: f64,
+        y: f64,
+        theta: f64,
+    ) -> impl Iterator<Item = Option<(u32, u32, f64)>> {
+        let angles: Vec<f64> =
+            params.angles().into_iter().filter(|&a| angle_diff(a, theta) <= t.deg.to_radians() + 1e-12).collect();
+        let r = t.px.ceil() as i64;
+        let (cx, cy) = (x.round() as i64, y.round() as i64);
+        (cy - r..=cy + r)
+            .flat_map(move |qy| (cx - r..=cx + r).map(move |qx| (qx, qy)))
+            .filter(move |&(qx, qy)| (qx as f64 - x).hypot(qy as f64 - y) <= t.px)
+            .flat_map(move |(qx, qy)| {
+                angles.clone().into_iter().map(move |a| (qx >= 0 && qy >= 0).then_some((qx as u32, qy as u32, a)))
+            })
+    }
+
     /// The definition, literally: some pixel within the tolerance and some grid angle within it
     /// positive under SPEC §3 (`pose_positive`, one footprint at a time).
     fn literal(d: &DepthImage, params: &Params, t: Tolerance, x: f64, y: f64, theta: f64) -> bool {
-        let r = t.px.ceil() as i64;
-        let (cx, cy) = (x.round() as i64, y.round() as i64);
-        (cy - r..=cy + r).any(|qy| {
-            (cx - r..=cx + r).any(|qx| {
-                qx >= 0
-                    && qy >= 0
-                    && (qx as f64 - x).hypot(qy as f64 - y) <= t.px
-                    && params.angles().iter().any(|&a| {
-                        angle_diff(a, theta) <= t.deg.to_radians() + 1e-12
-                            && pose_positive(d, params, qx as u32, qy as u32, a)
-                    })
-            })
-        })
+        nearby(params, t, x, y, theta).flatten().any(|(qx, qy, a)| pose_positive(d, params, qx, qy, a))
+    }
+
+    /// A synthetic scene of 320×240 and the processor's parameters for it.
+    fn scene() -> (crate::synth::SynthScene, Params) {
+        let scene =
+            crate::synth::render(4, &crate::synth::SynthParams { width: 320, height: 240, ..Default::default() });
+        let params = Params { fx: scene.fx, ..Default::default() };
+        (scene, params)
     }
 
     #[test]
     fn a_pose_is_positive_exactly_where_the_ground_truth_says_so() {
-        let scene =
-            crate::synth::render(4, &crate::synth::SynthParams { width: 320, height: 240, ..Default::default() });
+        let (scene, params) = scene();
         let d = &scene.clean_depth;
-        let params = Params { fx: scene.fx, ..Default::default() };
         for t in [Tolerance::default(), Tolerance { px: 0.0, deg: 0.0 }, Tolerance { px: 1.0, deg: 4.0 }] {
             let labels = ExactLabels::new(d, &params, t).unwrap();
             let mut rng = Rng::new(11);
@@ -405,10 +404,8 @@ mod tests {
     /// `pose_positive` calls positive, and above 0 exactly where the pose is positive.
     #[test]
     fn robustness_is_the_share_of_nearby_poses_that_grasp() {
-        let scene =
-            crate::synth::render(4, &crate::synth::SynthParams { width: 320, height: 240, ..Default::default() });
+        let (scene, params) = scene();
         let d = &scene.clean_depth;
-        let params = Params { fx: scene.fx, ..Default::default() };
         let t = Tolerance::default();
         let labels = ExactLabels::new(d, &params, t).unwrap();
         let mut rng = Rng::new(5);
@@ -421,17 +418,9 @@ mod tests {
                 (p.x + rng.range(-3.0, 3.0), p.y + rng.range(-3.0, 3.0), p.theta + rng.range(-0.3, 0.3))
             };
             let (mut hit, mut all) = (0, 0);
-            for qy in y.round() as i64 - 2..=y.round() as i64 + 2 {
-                for qx in x.round() as i64 - 2..=x.round() as i64 + 2 {
-                    if (qx as f64 - x).hypot(qy as f64 - y) > t.px {
-                        continue;
-                    }
-                    for &a in params.angles().iter().filter(|&&a| angle_diff(a, theta) <= t.deg.to_radians() + 1e-12) {
-                        all += 1;
-                        let inside = qx >= 0 && qy >= 0 && qx < 320 && qy < 240;
-                        hit += usize::from(inside && pose_positive(d, &params, qx as u32, qy as u32, a));
-                    }
-                }
+            for pose in nearby(&params, t, x, y, theta) {
+                all += 1;
+                hit += usize::from(pose.is_some_and(|(qx, qy, a)| pose_positive(d, &params, qx, qy, a)));
             }
             let r = labels.robustness(x, y, theta);
             assert!((r - hit as f64 / all as f64).abs() < 1e-9, "({x}, {y}, {theta}): {r} against {hit}/{all}");

@@ -30,8 +30,8 @@ POSE_FEATURES = 4 + 3 * GRID * GRID
 # Local features (`local=True`): the trunk's last map read at points along the closing axis, in patch
 # pixels from the pose: its centre, halfway to a jaw, and the jaws (a patch is sized so that the stroke
 # spans half its side, SPEC §5). Each point is a Gaussian-weighted mean of the map's cells, sigma one cell.
-LOCAL_OFFSETS = (0.0, 28.0, -28.0, 56.0, -56.0)
-LOCAL_GROUPS = 3  # the centre, the two halfway points averaged, the two jaws averaged: theta and theta + pi agree
+# Each distance d > 0 is read at +d and -d and the two averaged, so theta and theta + pi agree.
+LOCAL_OFFSETS = (0.0, 28.0, 56.0)
 
 
 def local_weights(poses: torch.Tensor, side: int) -> list:
@@ -54,8 +54,7 @@ def local_weights(poses: torch.Tensor, side: int) -> list:
         w = torch.exp((dx * dx + dy * dy) * (-0.5 / (cell * cell)))
         return w / (w.sum(dim=1, keepdim=True) + 1e-6)
 
-    centre, half, _, jaw, _ = LOCAL_OFFSETS
-    return [point(centre), 0.5 * (point(half) + point(-half)), 0.5 * (point(jaw) + point(-jaw))]
+    return [point(d) if d == 0 else 0.5 * (point(d) + point(-d)) for d in LOCAL_OFFSETS]
 
 
 def local_features(fmap: torch.Tensor, poses: torch.Tensor) -> torch.Tensor:
@@ -110,7 +109,7 @@ class GraspNet(nn.Module):
         )
         side = INPUT_SIZE // 2 // 2 // 2 // 2
         self.features = c5 * side * side
-        self.local_width = LOCAL_GROUPS * c5 if local else 0
+        self.local_width = len(LOCAL_OFFSETS) * c5 if local else 0
         # Inputs: [flattened map; encoded pose; local features], the per-pose part after the map.
         self.fc1 = nn.Linear(self.features + POSE_FEATURES + self.local_width, hidden)
         self.bn1 = nn.BatchNorm1d(hidden)
@@ -118,9 +117,6 @@ class GraspNet(nn.Module):
         self.bn2 = nn.BatchNorm1d(hidden)
         self.drop = nn.Dropout(0.5)
         self.fc3 = nn.Linear(hidden, 2)
-
-    def trunk_features(self, patches: torch.Tensor) -> torch.Tensor:
-        return self.trunk(patches / 255.0).flatten(1)
 
     def per_pose(self, fmap: torch.Tensor, poses: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
         """fc1's per-pose part [B, K, H] for poses [B, K, 3] on the trunk's maps, with fc1's weights `w`."""

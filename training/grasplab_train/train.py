@@ -16,7 +16,7 @@ from torch import nn
 
 from .card import phases
 from .data import Split, balanced_batch, read_index
-from .model import GraspNet, ServedModel, load_checkpoint, rotate, save_checkpoint
+from .model import LOCAL_OFFSETS, GraspNet, ServedModel, load_checkpoint, rotate, save_checkpoint
 
 
 # Robustness at which a graded positive's target reaches 1 (--graded-floor).
@@ -113,7 +113,7 @@ def main(argv=None):
                     help="share of each batch drawn from the poses of centred patches (patch_class 3: cut around one "
                          "pose as /classify cuts it), where the export has them")
     ap.add_argument("--graded-floor", type=float, default=0.0,
-                    help="train a positive pose towards FLOOR + (1 - FLOOR) * min(1, robustness / 0.6) instead of 1, "
+                    help=f"train a positive pose towards FLOOR + (1 - FLOOR) * min(1, robustness / {GRADED_FULL}) instead of 1, "
                          "its exact robustness from pose_robustness.npy (0: plain classes)")
     ap.add_argument("--resume", type=Path,
                     help="continue from NAME.pt; steps count on from its log NAME.log.jsonl, the Adam state comes from "
@@ -133,10 +133,11 @@ def main(argv=None):
     channels = train.patches.shape[1]
     net = GraspNet(channels, widths=tuple(int(w) for w in args.widths.split(",")), hidden=args.hidden, local=args.local)
     first_step, history_before, seconds_before = 1, [], 0.0
+    gained_local = False
     if args.resume:
         net = load_checkpoint(args.resume).train()
         if args.local and not net.local:
-            net = net.with_local()
+            net, gained_local = net.with_local(), True
         old_log = args.resume.with_suffix(".log.jsonl")
         history_before = [json.loads(line) for line in old_log.read_text().splitlines() if line.strip()]
         first_step = history_before[-1]["step"] + 1
@@ -145,7 +146,7 @@ def main(argv=None):
     resumed_adam = False
     # Adam's state belongs to the parameters it was saved with; a network that just gained local features
     # has a wider fc1, so it restarts.
-    if args.resume and args.resume.with_suffix(".opt.pt").exists() and not (args.local and not load_checkpoint(args.resume).local):
+    if args.resume and args.resume.with_suffix(".opt.pt").exists() and not gained_local:
         opt.load_state_dict(torch.load(args.resume.with_suffix(".opt.pt"), weights_only=True))
         resumed_adam = True
     # A positive weight w moves the loss optimum from p to w·p / (w·p + 1 − p): the same ranking, surer positives.
@@ -227,9 +228,9 @@ def main(argv=None):
         "depth_normalisation": index.get("depth_normalisation", "min-max"),
         "pose_encoding": "inside the model: x/224 - 0.5, y/224 - 0.5, cos 2theta, sin 2theta, and 49 Gaussian bumps b_k(x, y) on a 7x7 grid (sigma 32 px) with b_k, b_k cos 2theta, b_k sin 2theta",
         "architecture": {"trunk_widths": net.widths, "hidden": net.hidden, "spec": "SPEC §6",
-                         "local_features": ("the trunk's last map (14 x 14 cells) read at 0, +-28 and +-56 patch pixels "
-                                            "along the closing axis (Gaussian weights, sigma one cell), the +- pairs "
-                                            "averaged, into fc1's per-pose part") if net.local else None},
+                         "local_features": (f"the trunk's last map (14 x 14 cells) read at {', '.join(f'+-{d:g}' if d else '0' for d in LOCAL_OFFSETS)} "
+                                            "patch pixels along the closing axis (Gaussian weights, sigma one cell), "
+                                            "the +- pairs averaged, into fc1's per-pose part") if net.local else None},
         "gripper": index["gripper"],
         "patch_sizing": "side = fx * 2 * stroke / z at the pose centre (SPEC §5), fx from the scene",
         "data": {
