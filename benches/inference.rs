@@ -64,6 +64,11 @@ fn bench(c: &mut Criterion) {
         let encoded = model.encode(&grid).expect("encode");
         g.bench_function("parts/encode-900", |b| b.iter(|| model.encode(&grid).expect("encode")));
         g.bench_function("parts/joint-900", |b| b.iter(|| model.score_encoded(&features, &encoded).expect("joint")));
+        // The same with the grid's encoding built into the plan, as the thesis method runs it per patch.
+        let shared = model.encode_shared(&grid).expect("encode");
+        g.bench_function("parts/joint-900-shared", |b| {
+            b.iter(|| model.score_encoded(&features, &shared).expect("joint"))
+        });
         g.bench_function("parts/unsplit-900", |b| b.iter(|| model.score_unsplit(&refs, &grid).expect("unsplit")));
         g.finish();
     }

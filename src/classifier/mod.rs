@@ -177,6 +177,8 @@ pub struct EncodedPoses {
     values: TVec<TValue>,
     poses: Vec<f32>,
     len: usize,
+    /// A joint plan with these poses built in ([`Model::encode_shared`]).
+    baked: Option<onnx::Plan>,
 }
 
 impl EncodedPoses {
@@ -399,11 +401,29 @@ impl Model {
             } else {
                 Vec::new()
             };
-            return Ok(EncodedPoses { values: TVec::new(), poses: flat, len: poses.len() });
+            return Ok(EncodedPoses { values: TVec::new(), poses: flat, len: poses.len(), baked: None });
         };
         let plan = &plans.for_count(poses.len()).poses;
         let values = plan.run(tvec!(self.pose_tensor(poses)?.into())).map_err(|e| self.run_err(format!("{e:#}")))?;
-        Ok(EncodedPoses { values, poses: Vec::new(), len: poses.len() })
+        Ok(EncodedPoses { values, poses: Vec::new(), len: poses.len(), baked: None })
+    }
+
+    /// [`Model::encode`] for poses that many patches share (multigrasp's grid): for a local
+    /// network their encoding is also built into a joint plan of their own, kept for the next
+    /// calls with the same poses, so each patch then costs its trunk and a joint part with
+    /// constant pose tensors. The first call for a pose batch pays for that plan.
+    pub fn encode_shared(&self, poses: &[PatchPose]) -> Result<EncodedPoses, ClassifierError> {
+        let Some(plans) = self.plans().filter(|_| !poses.is_empty()) else {
+            return self.encode(poses);
+        };
+        let key = poses.iter().flat_map(|&(x, y, t)| [x.to_bits(), y.to_bits(), t.to_bits()]).collect();
+        let plan = plans
+            .baked(key, || {
+                let tensor = self.pose_tensor(poses).map_err(|e| e.to_string())?;
+                plans.for_count(poses.len()).poses.run(tvec!(tensor.into())).map_err(|e| format!("{e:#}"))
+            })
+            .map_err(|e| self.run_err(e))?;
+        Ok(EncodedPoses { values: TVec::new(), poses: Vec::new(), len: poses.len(), baked: Some(plan) })
     }
 
     /// Success probabilities of encoded poses on the patch whose trunk gave `features`.
@@ -422,7 +442,7 @@ impl Model {
             _ => return Err(self.run_err("features and poses of another model")),
         };
         let inputs: TVec<TValue> = features.values.iter().chain(&poses.values).cloned().collect();
-        let plan = &plans.for_count(poses.len).joint;
+        let plan = poses.baked.as_ref().unwrap_or(&plans.for_count(poses.len).joint);
         let out = plan.run(inputs).map_err(|e| self.run_err(format!("{e:#}")))?;
         self.scores(out)
     }

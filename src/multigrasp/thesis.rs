@@ -198,7 +198,7 @@ pub fn patches(model: &Model, shot: &Shot, p: &Params) -> Result<(Vec<f32>, usiz
 /// Runs SPEC §8 on a shot. Patches run in parallel on rayon's pool.
 pub(super) fn run(model: &Model, shot: &Shot, p: &Params) -> Result<Found, ScoringError> {
     let poses = grid_poses();
-    let grid = Grid { encoded: model.encode(&poses)?, poses };
+    let grid = Grid { encoded: model.encode_shared(&poses)?, poses };
     let crops = crops(shot, p);
     let results: Vec<PatchResult> = crops.par_iter().map(|crop| patch_grasp(model, shot, crop, &grid, p)).collect();
     let mut found = Vec::new();

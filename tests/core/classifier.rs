@@ -53,6 +53,15 @@ fn split_plans_equal_the_unsplit_graph_and_one_pose_at_a_time() {
             let shared = m.score(&refs, &poses).unwrap();
             let unsplit = m.score_unsplit(&refs, &poses).unwrap();
             assert_eq!(shared.len(), n);
+            // The poses built into a joint plan of their own, as multigrasp's grid is, twice: the
+            // second call takes the kept plan.
+            let features = m.features(&refs).unwrap();
+            for _ in 0..2 {
+                let baked = m.score_encoded(&features, &m.encode_shared(&poses).unwrap()).unwrap();
+                for (i, (a, b)) in baked.iter().zip(&unsplit).enumerate() {
+                    assert!((a - b).abs() < 1e-4, "{name} pose {i}: baked {a} vs unsplit {b}");
+                }
+            }
             let spread = shared.iter().fold(0f32, |a, &s| a.max(s)) - shared.iter().fold(1f32, |a, &s| a.min(s));
             assert!(spread > 1e-3, "{name}: scores do not vary, the check would be void");
             for (i, (a, b)) in shared.iter().zip(&unsplit).enumerate() {

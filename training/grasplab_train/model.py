@@ -34,25 +34,37 @@ POSE_FEATURES = 4 + 3 * GRID * GRID
 LOCAL_OFFSETS = (0.0, 28.0, 56.0)
 
 
-def local_weights(poses: torch.Tensor, side: int) -> list:
-    """Cell weights [B, side * side, K] for poses [B, K, 3], one tensor per group of LOCAL_OFFSETS (the centre,
-    the halfway pair, the jaw pair): each point's Gaussian weights sum to 1 over the cells, a pair's are averaged.
+# The trunk's last map is 14 x 14 cells (four halvings of the input). `local_weights` takes it as this
+# constant, not from the map's shape: read from the map, the cell centres would depend on the patch, and the
+# split served graph would compute every pose's weights again for each patch instead of once per request.
+MAP_SIDE = INPUT_SIZE // 16
 
-    Written over the cell centres as one flat list (as encode_pose's bumps), so the graph needs no reshape;
-    cells run down and poses across, so that reading the map is one plain matrix product per group with the
+
+def local_weights(poses: torch.Tensor) -> list:
+    """Cell weights [B, MAP_SIDE ** 2, K] for poses [B, K, 3], one tensor per group of LOCAL_OFFSETS (the
+    centre, the halfway pair, the jaw pair): each point's Gaussian weights sum to 1 over the cells, a pair's
+    are averaged.
+
+    A Gaussian over the cells is the outer product of one along the rows and one along the columns, so each
+    point costs two exps per row or column instead of one per cell. Cells run down (row-major, as the
+    flattened map) and poses across, so that reading the map is one plain matrix product per group with the
     map's channels as its short side (the shape tract multiplies fastest).
     """
+    side = MAP_SIDE
     x, y, t = poses[:, None, :, 0], poses[:, None, :, 1], poses[:, None, :, 2]  # [B, 1, K]
     c, s = torch.cos(t), torch.sin(t)
     cell = INPUT_SIZE / side
-    centres = (torch.arange(side, dtype=poses.dtype) + 0.5) * cell
-    cx = centres.repeat(side).unsqueeze(-1)  # [S*S, 1]
-    cy = centres.repeat_interleave(side).unsqueeze(-1)
+    centres = ((torch.arange(side, dtype=poses.dtype) + 0.5) * cell).unsqueeze(-1)  # [S, 1]
+
+    def along(v: torch.Tensor) -> torch.Tensor:
+        d = v - centres  # [B, S, K]
+        return torch.exp(d * d * (-0.5 / (cell * cell)))
 
     def point(d: float) -> torch.Tensor:
-        dx, dy = x + d * c - cx, y + d * s - cy  # [B, S*S, K]
-        w = torch.exp((dx * dx + dy * dy) * (-0.5 / (cell * cell)))
-        return w / (w.sum(dim=1, keepdim=True) + 1e-6)
+        gx, gy = along(x + d * c), along(y + d * s)
+        # The normalisation divides the short factor, not the S*S product.
+        gx = gx / (gy.sum(dim=1, keepdim=True) * gx.sum(dim=1, keepdim=True) + 1e-6)
+        return (gy.unsqueeze(2) * gx.unsqueeze(1)).flatten(1, 2)  # [B, S*S, K]: row i, column j at i * S + j
 
     return [point(d) if d == 0 else 0.5 * (point(d) + point(-d)) for d in LOCAL_OFFSETS]
 
@@ -60,7 +72,7 @@ def local_weights(poses: torch.Tensor, side: int) -> list:
 def local_features(fmap: torch.Tensor, poses: torch.Tensor) -> torch.Tensor:
     """The map [B, C, S, S] read along each pose's axis: poses [B, K, 3] -> [B, 3 C, K] (centre, halfway, jaws)."""
     channels = fmap.flatten(2)  # [B, C, S*S]
-    return torch.cat([torch.matmul(channels, w) for w in local_weights(poses, fmap.shape[-1])], dim=1)
+    return torch.cat([torch.matmul(channels, w) for w in local_weights(poses)], dim=1)
 
 
 def encode_pose(poses: torch.Tensor) -> torch.Tensor:
@@ -107,8 +119,7 @@ class GraspNet(nn.Module):
             conv_block(c4, c5, 3),
             nn.MaxPool2d(2),
         )
-        side = INPUT_SIZE // 2 // 2 // 2 // 2
-        self.features = c5 * side * side
+        self.features = c5 * MAP_SIDE * MAP_SIDE
         self.local_width = len(LOCAL_OFFSETS) * c5 if local else 0
         # Inputs: [flattened map; encoded pose; local features], the per-pose part after the map.
         self.fc1 = nn.Linear(self.features + POSE_FEATURES + self.local_width, hidden)
