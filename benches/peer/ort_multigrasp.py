@@ -90,7 +90,9 @@ def main():
 
     ours = []
     for _ in range(args.runs):
-        out = subprocess.run([args.bin, "multigrasp", *frame, "--json", "--save-patches", str(tmp / "patches.npy")],
+        # The thesis method (SPEC §8) is the work the peer repeats; the CLI's default is the exact method.
+        out = subprocess.run([args.bin, "multigrasp", *frame, "--method", "thesis", "--json",
+                              "--save-patches", str(tmp / "patches.npy")],
                              check=True, capture_output=True, text=True)
         result = json.loads(out.stdout)
         ours.append(result["timings_ms"]["inference"])
