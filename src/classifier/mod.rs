@@ -416,13 +416,11 @@ impl Model {
         let Some(plans) = self.plans().filter(|_| !poses.is_empty()) else {
             return self.encode(poses);
         };
-        let key = poses.iter().flat_map(|&(x, y, t)| [x.to_bits(), y.to_bits(), t.to_bits()]).collect();
-        let plan = plans
-            .baked(key, || {
-                let tensor = self.pose_tensor(poses).map_err(|e| e.to_string())?;
-                plans.for_count(poses.len()).poses.run(tvec!(tensor.into())).map_err(|e| format!("{e:#}"))
-            })
-            .map_err(|e| self.run_err(e))?;
+        let key: Vec<u32> = poses.iter().flat_map(|&(x, y, t)| [x.to_bits(), y.to_bits(), t.to_bits()]).collect();
+        let plan = match plans.baked(&key) {
+            Some(plan) => plan,
+            None => plans.bake(key, &self.encode(poses)?.values).map_err(|e| self.run_err(e))?,
+        };
         Ok(EncodedPoses { values: TVec::new(), poses: Vec::new(), len: poses.len(), baked: Some(plan) })
     }
 

@@ -41,7 +41,7 @@ pub(super) struct Plans {
     pub fixed: Vec<PosePlans>,
     /// The unsplit graph.
     pub full: Plan,
-    /// The joint graph and the facts of its patch-side inputs, for [`Plans::baked`].
+    /// The joint graph and the facts of its patch-side inputs, for [`Plans::bake`].
     joint: pb::ModelProto,
     patch_facts: Vec<TypedFact>,
     /// The joint graph's pose-side inputs, in order (the pose part's outputs).
@@ -50,7 +50,7 @@ pub(super) struct Plans {
     baked: Mutex<Vec<(Vec<u32>, Plan)>>,
 }
 
-/// How many pose batches keep a baked joint plan ([`Plans::baked`]); the oldest goes first.
+/// How many pose batches keep a baked joint plan ([`Plans::bake`]); the oldest goes first.
 const BAKED_KEPT: usize = 4;
 
 impl Plans {
@@ -98,25 +98,27 @@ impl Plans {
         })
     }
 
+    /// The kept joint plan with the pose batch `key` (its poses' bits) built in, if one was
+    /// built ([`Plans::bake`]).
+    pub fn baked(&self, key: &[u32]) -> Option<Plan> {
+        // A panic elsewhere while holding the lock leaves the list as it was: still usable.
+        let kept = self.baked.lock().unwrap_or_else(|e| e.into_inner());
+        kept.iter().find(|(k, _)| k == key).map(|(_, plan)| plan.clone())
+    }
+
     /// A joint plan for one pose batch scored on many patches (multigrasp's grid): the pose
-    /// part's outputs for it, `encode()`, become constants of the joint graph, which tract then
-    /// prepares once instead of repacking them on every patch (measured: the joint part over
-    /// 900 poses 1.18 → 0.80 ms). Built on the first call for these poses (`key`: their bits)
-    /// and kept for the next [`BAKED_KEPT`] pose batches.
-    pub fn baked(&self, key: Vec<u32>, encode: impl FnOnce() -> Result<TVec<TValue>, String>) -> Result<Plan, String> {
-        // A panic elsewhere while holding the lock leaves the cache as it was: still usable.
-        let mut kept = self.baked.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some((_, plan)) = kept.iter().find(|(k, _)| *k == key) {
-            return Ok(plan.clone());
-        }
-        let encoded = encode()?;
+    /// part's outputs for it, `encoded`, become constants of the joint graph, which tract then
+    /// prepares once instead of packing them on every patch (measured: the joint part over 900
+    /// poses 1.12 → 0.96 ms). Kept under `key` for the next [`BAKED_KEPT`] pose batches. Two
+    /// first calls at once may both build it; both plans are the same.
+    pub fn bake(&self, key: Vec<u32>, encoded: &[TValue]) -> Result<Plan, String> {
         if encoded.len() != self.pose_inputs.len() {
             return Err(format!("{} pose tensors for {} joint inputs", encoded.len(), self.pose_inputs.len()));
         }
         let mut proto = self.joint.clone();
         if let Some(g) = proto.graph.as_mut() {
             g.input.retain(|i| !self.pose_inputs.contains(&i.name));
-            for (name, value) in self.pose_inputs.iter().zip(&encoded) {
+            for (name, value) in self.pose_inputs.iter().zip(encoded) {
                 g.initializer.push(pb::TensorProto {
                     name: name.clone(),
                     dims: value.shape().iter().map(|&d| d as i64).collect(),
@@ -128,10 +130,13 @@ impl Plans {
         }
         let plan =
             plan(&tract_onnx::onnx(), &proto, |_| Ok(self.patch_facts.iter().map(|f| f.clone().into()).collect()))?;
-        if kept.len() >= BAKED_KEPT {
-            kept.remove(0);
+        let mut kept = self.baked.lock().unwrap_or_else(|e| e.into_inner());
+        if !kept.iter().any(|(k, _)| *k == key) {
+            if kept.len() >= BAKED_KEPT {
+                kept.remove(0);
+            }
+            kept.push((key, plan.clone()));
         }
-        kept.push((key, plan.clone()));
         Ok(plan)
     }
 }

@@ -46,7 +46,7 @@ def local_weights(poses: torch.Tensor) -> list:
     are averaged.
 
     A Gaussian over the cells is the outer product of one along the rows and one along the columns, so each
-    point costs two exps per row or column instead of one per cell. Cells run down (row-major, as the
+    point costs one exp per row and one per column (28) instead of one per cell (196). Cells run down (row-major, as the
     flattened map) and poses across, so that reading the map is one plain matrix product per group with the
     map's channels as its short side (the shape tract multiplies fastest).
     """
