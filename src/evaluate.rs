@@ -129,21 +129,113 @@ pub struct Report {
     /// the poses within 2 px / 10° that grasp), at each of the thresholds: how much of what the
     /// label rule rewards is a grasp's tolerance of small errors.
     pub robust: Option<([Counts; 3], [Counts; 3])>,
+    /// The model's counts scene by scene (they sum to `positive` and `negative`): what
+    /// [`Report::interval_09`] resamples, and what lets reports of several scene sets be pooled.
+    pub per_scene: Vec<SceneCounts>,
+}
+
+/// One scene's share of a [`Report`]'s model counts.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct SceneCounts {
+    /// The scene.
+    pub scene: i64,
+    /// Its Table 3.1 counts, one per threshold.
+    pub positive: [Counts; 3],
+    /// Its Table 3.2 counts, one per threshold.
+    pub negative: [Counts; 3],
+}
+
+/// Scene resamplings behind [`Report::interval_09`].
+pub const BOOTSTRAP_REPLICATES: usize = 2000;
+
+/// The tables' row at 0.9 as 95 % intervals over scenes (SPEC §7's figures are sums over a
+/// few dozen scenes, and scenes differ far more than poses do): each bound a percentile of
+/// the figure over [`BOOTSTRAP_REPLICATES`] resamplings of the scenes with replacement.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Interval {
+    /// Precision, Table 3.1: [low, high].
+    pub precision: [f64; 2],
+    /// Recall, Table 3.1.
+    pub recall: [f64; 2],
+    /// Accuracy, Table 3.1.
+    pub accuracy: [f64; 2],
+    /// Mean false-positive orientation error, degrees.
+    pub fp_error_deg: [f64; 2],
+    /// Accuracy on the poses of negative labels, Table 3.2.
+    pub negative_accuracy: [f64; 2],
+    /// With the thesis's row: the share of resamplings in which every one of its five figures
+    /// is beaten at once (higher precision, recall and both accuracies, lower error).
+    pub beats_thesis: Option<f64>,
 }
 
 impl Report {
-    /// Adds one patch's counts to Table 3.1 (`positive`) or 3.2.
-    fn add(&mut self, positive: bool, c: &[Counts; 3]) {
+    /// Adds one patch's counts, of scene `scene`, to Table 3.1 (`positive`) or 3.2.
+    fn add(&mut self, scene: i64, positive: bool, c: &[Counts; 3]) {
         let (target, n) = if positive {
             (&mut self.positive, &mut self.patches.0)
         } else {
             (&mut self.negative, &mut self.patches.1)
         };
         *n += 1;
-        for (t, c) in target.iter_mut().zip(c) {
+        if self.per_scene.last().is_none_or(|s| s.scene != scene) {
+            self.per_scene.push(SceneCounts { scene, ..Default::default() });
+        }
+        let Some(mine) = self.per_scene.last_mut() else { return };
+        let mine = if positive { &mut mine.positive } else { &mut mine.negative };
+        for ((t, m), c) in target.iter_mut().zip(mine.iter_mut()).zip(c) {
             t.add(c);
+            m.add(c);
         }
     }
+
+    /// The row at 0.9 as 95 % scene-bootstrap intervals, and how often it beats `thesis`
+    /// (precision, recall, accuracy, FP error °, negative accuracy, as [`THESIS_AT_09`]).
+    /// `None` without scenes. The resamplings are seeded, so a report always gives the same.
+    pub fn interval_09(&self, thesis: Option<[f64; 5]>) -> Option<Interval> {
+        let n = self.per_scene.len();
+        if n == 0 {
+            return None;
+        }
+        let at = THRESHOLDS.len() - 1;
+        let mut rng = Rng::new(0xB007_5EED);
+        let mut figures: [Vec<f64>; 5] = Default::default();
+        let mut beaten = 0usize;
+        for _ in 0..BOOTSTRAP_REPLICATES {
+            let (mut pos, mut neg) = (Counts::default(), Counts::default());
+            for _ in 0..n {
+                let s = &self.per_scene[rng.below(n)];
+                pos.add(&s.positive[at]);
+                neg.add(&s.negative[at]);
+            }
+            let row = [pos.precision(), pos.recall(), pos.accuracy(), pos.fp_error(), neg.accuracy()];
+            if let Some(t) = thesis {
+                let better = row[0] > t[0] && row[1] > t[1] && row[2] > t[2] && row[3] < t[3] && row[4] > t[4];
+                beaten += usize::from(better);
+            }
+            for (f, v) in figures.iter_mut().zip(row) {
+                f.push(v);
+            }
+        }
+        let bounds = |v: &mut Vec<f64>| -> [f64; 2] {
+            v.sort_by(f64::total_cmp);
+            let last = v.len() - 1;
+            [v[(0.025 * last as f64).round() as usize], v[(0.975 * last as f64).round() as usize]]
+        };
+        let [p, r, a, e, na] = &mut figures;
+        Some(Interval {
+            precision: bounds(p),
+            recall: bounds(r),
+            accuracy: bounds(a),
+            fp_error_deg: bounds(e),
+            negative_accuracy: bounds(na),
+            beats_thesis: thesis.map(|_| beaten as f64 / BOOTSTRAP_REPLICATES as f64),
+        })
+    }
+}
+
+/// The thesis's row at 0.9 for a model name (the shipped names), as [`THESIS_AT_09`].
+pub fn thesis_row(model: &str) -> Option<[f64; 5]> {
+    THESIS_AT_09.iter().find(|(n, _)| *n == model).map(|(_, v)| *v)
 }
 
 /// The thesis's rows (SPEC §7): (precision, recall, accuracy, FP error °, negative accuracy) at 0.9.
@@ -224,7 +316,7 @@ pub fn evaluate(store: &Store, model: &Model, scene_ids: &[i64], opts: &Options)
             .collect();
         for r in counted {
             let (positive, c) = r?;
-            tables.thesis.add(positive, &c);
+            tables.thesis.add(id, positive, &c);
         }
 
         let shot = Shot { depth: &images.depth, ir: images.ir.as_ref(), fx: scene.fx, gripper: opts.gripper };
@@ -239,7 +331,7 @@ pub fn evaluate(store: &Store, model: &Model, scene_ids: &[i64], opts: &Options)
                 .collect();
             let probs = crate::scoring::classify(model, &shot, &poses)
                 .map_err(|e| EvalError::Model { scene: id, source: e })?;
-            tables.served.add(s.positive, &tally(s, &probs));
+            tables.served.add(id, s.positive, &tally(s, &probs));
         }
     }
     Ok(tables)
@@ -305,7 +397,7 @@ fn tally_exact(exact: &ExactLabels, samples: &[Sample], report: &mut Report) {
 /// The report as the thesis's two tables, ours beside the thesis's row.
 pub fn format_tables(model: &str, r: &Report) -> String {
     let mut out = String::new();
-    let thesis = THESIS_AT_09.iter().find(|(n, _)| *n == model).map(|(_, v)| *v);
+    let thesis = thesis_row(model);
     let _ = writeln!(
         out,
         "Model {model}: {} scenes, {} positive-label and {} negative-label patches",
@@ -348,6 +440,21 @@ pub fn format_tables(model: &str, r: &Report) -> String {
             v[3]
         );
     }
+    let interval = r.interval_09(thesis);
+    if let Some(i) = &interval {
+        let _ = writeln!(
+            out,
+            "| 0.9, 95 % over scenes | {:.1}–{:.1} % | {:.1}–{:.1} % | {:.1}–{:.1} % | {:.1}–{:.1}° |",
+            100.0 * i.precision[0],
+            100.0 * i.precision[1],
+            100.0 * i.recall[0],
+            100.0 * i.recall[1],
+            100.0 * i.accuracy[0],
+            100.0 * i.accuracy[1],
+            i.fp_error_deg[0],
+            i.fp_error_deg[1]
+        );
+    }
     let _ = writeln!(out, "\nTable 3.2 — poses of negative labels");
     let _ = writeln!(out, "| threshold | accuracy |");
     let _ = writeln!(out, "|---|---|");
@@ -356,6 +463,23 @@ pub fn format_tables(model: &str, r: &Report) -> String {
     }
     if let Some(v) = thesis {
         let _ = writeln!(out, "| thesis 0.9 | {:.0} % |", 100.0 * v[4]);
+    }
+    if let Some(i) = &interval {
+        let _ = writeln!(
+            out,
+            "| 0.9, 95 % over scenes | {:.1}–{:.1} % |",
+            100.0 * i.negative_accuracy[0],
+            100.0 * i.negative_accuracy[1]
+        );
+        if let Some(b) = i.beats_thesis {
+            let _ = writeln!(
+                out,
+                "\n(95 % over scenes: the 2.5th and 97.5th percentiles over {BOOTSTRAP_REPLICATES} resamplings of the {} \
+                 scenes with replacement; all five figures of the thesis's row beaten at once in {:.0} % of them)",
+                r.per_scene.len(),
+                100.0 * b
+            );
+        }
     }
     if r.exact.is_some() {
         let _ = writeln!(
@@ -756,4 +880,65 @@ pub fn format_balanced(rows: &[Balanced]) -> String {
         );
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A scene whose Table 3.1 counts at 0.9 are `tp`, `fp`, `fn_`, `tn` (Table 3.2: all right).
+    fn scene(id: i64, tp: u64, fp: u64, fn_: u64, tn: u64) -> SceneCounts {
+        let c = Counts { tp, fp, tn, fn_, fp_error_deg: 10.0 * fp as f64 };
+        let neg = Counts { tn: 100, ..Default::default() };
+        SceneCounts { scene: id, positive: [c; 3], negative: [neg; 3] }
+    }
+
+    fn report(scenes: Vec<SceneCounts>) -> Report {
+        Report { per_scene: scenes, ..Default::default() }
+    }
+
+    #[test]
+    fn per_scene_counts_sum_to_the_tables() {
+        let mut r = Report::default();
+        let a = [Counts { tp: 3, fp: 1, ..Default::default() }; 3];
+        let b = [Counts { tn: 5, fn_: 2, ..Default::default() }; 3];
+        r.add(7, true, &a);
+        r.add(7, false, &b);
+        r.add(9, true, &a);
+        assert_eq!(r.per_scene.iter().map(|s| s.scene).collect::<Vec<_>>(), [7, 9]);
+        assert_eq!(r.per_scene[0].positive[2].tp, 3);
+        assert_eq!(r.per_scene[0].negative[2].tn, 5);
+        assert_eq!(r.positive[2].tp, 6);
+        assert_eq!(r.patches, (2, 1));
+    }
+
+    #[test]
+    fn identical_scenes_give_a_point_interval() {
+        let r = report((0..10).map(|i| scene(i, 60, 40, 20, 80)).collect());
+        let i = r.interval_09(None).expect("scenes");
+        assert_eq!(i.precision, [0.6, 0.6]);
+        assert_eq!(i.recall, [0.75, 0.75]);
+        assert_eq!(i.accuracy, [0.7, 0.7]);
+        assert_eq!(i.negative_accuracy, [1.0, 1.0]);
+        assert_eq!(i.beats_thesis, None);
+        assert!(report(Vec::new()).interval_09(None).is_none());
+    }
+
+    #[test]
+    fn differing_scenes_widen_the_interval_and_the_thesis_is_beaten_only_as_often_as_resampled() {
+        // Half the scenes at precision 0.9, half at 0.5: the pooled 0.7 lies inside a wide interval.
+        let r = report(
+            (0..20).map(|i| if i % 2 == 0 { scene(i, 90, 10, 10, 90) } else { scene(i, 50, 50, 10, 90) }).collect(),
+        );
+        let i = r.interval_09(Some([0.7, 0.5, 0.5, 30.0, 0.9])).expect("scenes");
+        assert!(i.precision[0] < 0.66 && i.precision[1] > 0.74, "{:?}", i.precision);
+        assert!(i.precision[0] > 0.5 && i.precision[1] < 0.9, "{:?}", i.precision);
+        // Recall, accuracy, error and negatives always beat this row; precision 0.7 about half the time.
+        let b = i.beats_thesis.expect("a thesis row");
+        assert!(b > 0.3 && b < 0.7, "{b}");
+        let easy = r.interval_09(Some([0.4, 0.5, 0.5, 30.0, 0.9])).expect("scenes");
+        assert_eq!(easy.beats_thesis, Some(1.0));
+        let hard = r.interval_09(Some([0.95, 0.5, 0.5, 30.0, 0.9])).expect("scenes");
+        assert_eq!(hard.beats_thesis, Some(0.0));
+    }
 }

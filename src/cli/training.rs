@@ -287,8 +287,18 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
             report: &'a evaluate::Report,
             balanced: &'a [evaluate::Balanced],
             served: &'a evaluate::Report,
+            /// The row at 0.9 as scene-bootstrap intervals, in the thesis's protocol and as served.
+            interval_09: Option<evaluate::Interval>,
+            served_interval_09: Option<evaluate::Interval>,
         }
-        let json = Json { report: &tables.thesis, balanced: &balanced, served: &tables.served };
+        let thesis = evaluate::thesis_row(&a.model);
+        let json = Json {
+            report: &tables.thesis,
+            balanced: &balanced,
+            served: &tables.served,
+            interval_09: tables.thesis.interval_09(thesis),
+            served_interval_09: tables.served.interval_09(thesis),
+        };
         write(p, serde_json::to_string_pretty(&json).context("cannot encode the report")?.as_bytes())?;
     }
     Ok(())
