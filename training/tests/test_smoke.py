@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from grasplab_train import train
+from grasplab_train import average, from_onnx, train
+from grasplab_train.average import training_batches
 from grasplab_train.data import Split, balanced_batch
 from grasplab_train.model import GraspNet, ServedModel, load_checkpoint, local_features, rotate
 
@@ -96,6 +97,40 @@ def test_two_steps_export_and_tract_agree(tmp_path):
         "--poses", tmp_path / "poses.npy", "--out", tmp_path / "scores1.npy")
     torch_scores = reference_scores(graded.with_suffix(".onnx"), one, poses)
     assert np.max(np.abs(torch_scores - np.load(tmp_path / "scores1.npy"))) < 1e-4
+
+    # A served ONNX file alone becomes a checkpoint again: the same served function, batch-norm statistics that
+    # make training mode agree with it on the batches they came from, and a resumed run that counts on.
+    rebuilt = tmp_path / "model" / "rebuilt.pt"
+    from_onnx.main(["--onnx", str(graded.with_suffix(".onnx")), "--data", str(tmp_path / "ds"), "--channels", "depth",
+                    "--out", str(rebuilt), "--batches", "2", "--batch", "16"])
+    net = load_checkpoint(rebuilt)
+    assert net.local and net.channels == 1
+    torch_scores = reference_scores(graded.with_suffix(".onnx"), one, poses)
+    with torch.no_grad():
+        again_scores = ServedModel(net)(torch.from_numpy(one), torch.from_numpy(poses)).numpy()
+    assert np.max(np.abs(torch_scores - again_scores)) < 1e-5
+    one_batch = list(training_batches(Split(tmp_path / "ds", "train", "depth"), 1, 16, 15, 0.5, 3))
+    fresh = from_onnx.calibrate(from_onnx.rebuild(from_onnx.served_weights(graded.with_suffix(".onnx"))), one_batch)
+    with torch.no_grad():
+        served = fresh.eval().forward_many(*one_batch[0])
+        fresh.train()
+        fresh.drop.p = 0.0
+        trained = fresh.forward_many(*one_batch[0])
+    assert torch.allclose(served, trained, atol=1e-3)
+    assert not torch.allclose(fresh.trunk[0][1].running_var, torch.ones(1))
+    onward = tmp_path / "model" / "onward"
+    train.main(small + ["--out", str(onward), "--steps", "1", "--local", "--resume", str(rebuilt)])
+    assert steps(onward.with_suffix(".log.jsonl")) == [1, 2, 3, 4, 5, 6]
+    card = json.loads(onward.with_suffix(".json").read_text())
+    assert [p["training"]["steps"] for p in card["earlier_phases"]][-1] == 5
+
+    # Averaged checkpoints: the mean of each parameter, batch-norm statistics recomputed from training batches.
+    a, b = load_checkpoint(graded.with_suffix(".pt")), load_checkpoint(onward.with_suffix(".pt"))
+    mean = average.average([a, b])
+    assert torch.allclose(mean.fc2.weight, (a.fc2.weight + b.fc2.weight) / 2)
+    assert torch.all(mean.bn1.running_mean == 0)
+    average.recompute_batch_norm(mean, Split(tmp_path / "ds", "train", "depth"), 2, 16, 15, 0.5, 1)
+    assert not torch.any(mean.bn1.running_mean == 0) and not mean.training
 
 
 def test_graded_target_rises_with_robustness_from_the_floor():
