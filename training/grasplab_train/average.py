@@ -17,9 +17,9 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from .data import Split, balanced_batch
-from .model import GraspNet, load_checkpoint, rotate, save_checkpoint
-from .train import export_onnx
+from .data import Split
+from .model import GraspNet, load_checkpoint, save_checkpoint
+from .train import draw_batch, export_onnx
 
 
 def average(nets: list[GraspNet]) -> GraspNet:
@@ -47,19 +47,7 @@ def training_batches(split: Split, batches: int, batch: int, extra_poses: int, c
     draws them: the coin-flip sampler, further coin-flip poses of each patch, a random k x pi/2 rotation."""
     gen = torch.Generator().manual_seed(seed)
     for _ in range(batches):
-        idx = balanced_batch(split, batch, gen, None, centred_share)
-        extra = split.more_poses(split.pose_patch[idx], extra_poses, gen)
-        all_idx = torch.cat([idx.unsqueeze(1), extra], dim=1)
-        patches = split.patches[split.pose_patch[idx]].float()
-        poses = split.poses[all_idx]
-        kk = poses.shape[1]
-        k = torch.randint(4, (len(idx),), generator=gen)
-        for r in range(1, 4):
-            sel = torch.nonzero(k == r).flatten()
-            if len(sel):
-                rp, rq = rotate(patches[sel], poses[sel].reshape(-1, 3), r)
-                patches[sel] = rp
-                poses[sel] = rq.reshape(len(sel), kk, 3)
+        _, patches, poses = draw_batch(split, batch, gen, extra_poses, None, centred_share)
         yield patches, poses
 
 
@@ -81,18 +69,24 @@ def recompute_batch_norm(net: GraspNet, split: Split, batches: int, batch: int, 
     return net.eval()
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("checkpoints", nargs="+", type=Path, help="NAME.pt / NAME.ckpt.pt files of one run")
-    ap.add_argument("--data", required=True, type=Path, help="the export the run trained on")
+def add_statistics_arguments(ap: argparse.ArgumentParser, batches: int) -> None:
+    """The options of the training batches that batch-norm statistics are drawn from (this tool's and
+    from_onnx's), `batches` the default count."""
     ap.add_argument("--channels", choices=["ir,depth", "depth"], required=True)
-    ap.add_argument("--out", required=True, type=Path, help="path without extension: writes .pt and .onnx")
-    ap.add_argument("--batches", type=int, default=100, help="training batches for the batch-norm statistics")
+    ap.add_argument("--batches", type=int, default=batches, help="training batches for the batch-norm statistics")
     ap.add_argument("--batch", type=int, default=200)
     ap.add_argument("--extra-poses", type=int, default=15)
     ap.add_argument("--centred-share", type=float, default=0.5)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--threads", type=int, default=1)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("checkpoints", nargs="+", type=Path, help="NAME.pt / NAME.ckpt.pt files of one run")
+    ap.add_argument("--data", required=True, type=Path, help="the export the run trained on")
+    ap.add_argument("--out", required=True, type=Path, help="path without extension: writes .pt and .onnx")
+    add_statistics_arguments(ap, batches=100)
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     nets = [load_checkpoint(p) for p in args.checkpoints]

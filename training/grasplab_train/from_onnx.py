@@ -25,7 +25,7 @@ import torch
 from onnx import numpy_helper
 from torch import nn
 
-from .average import training_batches
+from .average import add_statistics_arguments, training_batches
 from .data import Split
 from .model import POSE_FEATURES, GraspNet, ServedModel, save_checkpoint
 
@@ -140,14 +140,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--onnx", required=True, type=Path, help="a served model, e.g. ../models/grasp-ir-depth.onnx")
     ap.add_argument("--data", required=True, type=Path, help="an export to draw the batch-norm statistics from")
-    ap.add_argument("--channels", choices=["ir,depth", "depth"], required=True)
     ap.add_argument("--out", required=True, type=Path, help="NAME.pt to write")
-    ap.add_argument("--batches", type=int, default=50)
-    ap.add_argument("--batch", type=int, default=200)
-    ap.add_argument("--extra-poses", type=int, default=15)
-    ap.add_argument("--centred-share", type=float, default=0.5)
-    ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--threads", type=int, default=1)
+    add_statistics_arguments(ap, batches=50)
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     net = rebuild(served_weights(args.onnx))

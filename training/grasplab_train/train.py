@@ -69,6 +69,27 @@ def evaluate(net: GraspNet, split: Split, idx: torch.Tensor, batch: int = 500) -
     return np.concatenate(out) if out else np.zeros(0)
 
 
+def draw_batch(split: Split, size: int, gen: torch.Generator, extra_poses: int, hard_share: float | None = None,
+               centred_share: float = 0.0):
+    """One training batch: `size` poses by the thesis's coin-flip sampler, `extra_poses` further coin-flip poses
+    of each one's patch, and a random k x pi/2 rotation of each patch with its poses. Returns the pose indices
+    [B, 1 + K], the patches [B, C, 224, 224] and the rotated poses [B, 1 + K, 3]."""
+    idx = balanced_batch(split, size, gen, hard_share, centred_share)
+    extra = split.more_poses(split.pose_patch[idx], extra_poses, gen)
+    all_idx = torch.cat([idx.unsqueeze(1), extra], dim=1)
+    patches = split.patches[split.pose_patch[idx]].float()
+    poses = split.poses[all_idx]
+    kk = poses.shape[1]
+    k = torch.randint(4, (len(idx),), generator=gen)
+    for r in range(1, 4):
+        sel = torch.nonzero(k == r).flatten()
+        if len(sel):
+            rp, rq = rotate(patches[sel], poses[sel].reshape(-1, 3), r)
+            patches[sel] = rp
+            poses[sel] = rq.reshape(len(sel), kk, 3)
+    return all_idx, patches, poses
+
+
 def export_onnx(net: GraspNet, path: Path, channels: int):
     served = ServedModel(net).eval()
     patches = torch.rand(2, channels, 224, 224) * 255
@@ -171,20 +192,9 @@ def main(argv=None):
         lr = args.lr_min + 0.5 * (args.lr - args.lr_min) * (1 + math.cos(math.pi * (step - 1) / max(1, total_steps)))
         for group in opt.param_groups:
             group["lr"] = lr
-        idx = balanced_batch(train, args.batch, gen, args.hard_share, args.centred_share)
-        extra = train.more_poses(train.pose_patch[idx], args.extra_poses, gen)
-        all_idx = torch.cat([idx.unsqueeze(1), extra], dim=1)  # [B, 1 + K]
-        patches = train.patches[train.pose_patch[idx]].float()
-        poses = train.poses[all_idx]  # [B, 1 + K, 3]
+        all_idx, patches, poses = draw_batch(train, args.batch, gen, args.extra_poses, args.hard_share,
+                                             args.centred_share)
         target = graded_target(train.success[all_idx], train.robustness[all_idx], args.graded_floor)
-        kk = poses.shape[1]
-        k = torch.randint(4, (len(idx),), generator=gen)
-        for r in range(1, 4):
-            sel = torch.nonzero(k == r).flatten()
-            if len(sel):
-                rp, rq = rotate(patches[sel], poses[sel].reshape(-1, 3), r)
-                patches[sel] = rp
-                poses[sel] = rq.reshape(len(sel), kk, 3)
         t = target.reshape(-1)
         loss = loss_fn(net.forward_many(patches, poses).reshape(-1, 2), torch.stack([1 - t, t], dim=1))
         opt.zero_grad()
