@@ -243,8 +243,19 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
     let selection = Selection::from(&a.selection);
     let split = dataset::selected_split(&store, a.split.val_fraction, a.split.seed, &selection).plain()?;
     let scenes: Vec<i64> = if a.all { split.scenes.iter().map(|s| s.id).collect() } else { split.val };
-    if scenes.is_empty() {
-        return Err(CliError::msg(format!("{} has no labelled scene to evaluate", a.data.data.display())));
+    // The measures on exact geometry need a noise-free depth, not labels: with --all they take every
+    // selected scene (those without a noise-free depth are skipped there), e.g. another renderer's.
+    let exact_scenes: Vec<i64> = if a.all {
+        store.scenes().plain()?.into_iter().filter(|s| selection.admits(&s.folder)).map(|s| s.id).collect()
+    } else {
+        scenes.clone()
+    };
+    if scenes.is_empty() && (!a.no_tables || exact_scenes.is_empty()) {
+        return Err(CliError::msg(format!(
+            "{} has no labelled scene to evaluate (--all --no-tables measures unlabelled scenes with a noise-free \
+             depth)",
+            a.data.data.display()
+        )));
     }
     let opts = Options { seed: a.split.seed, ..Default::default() };
     let tables = if a.no_tables {
@@ -265,10 +276,12 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
     let mut balanced = Vec::new();
     if a.balanced_poses > 0 {
         let started = Instant::now();
-        let mut bar = Progress::new("scenes", scenes.len());
+        let mut bar = Progress::new("scenes", exact_scenes.len());
         balanced =
-            evaluate::balanced_accuracy(&store, &model, &scenes, a.balanced_poses, a.split.seed, |d, _| bar.set(d))
-                .plain()?;
+            evaluate::balanced_accuracy(&store, &model, &exact_scenes, a.balanced_poses, a.split.seed, |d, _| {
+                bar.set(d)
+            })
+            .plain()?;
         bar.finish();
         if !balanced.is_empty() {
             println!("{}", evaluate::format_balanced(&balanced));
@@ -276,7 +289,7 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
         }
     }
     if a.multigrasp {
-        let rows = evaluate::detection_quality(&store, &model, &scenes, &detectors()).plain()?;
+        let rows = evaluate::detection_quality(&store, &model, &exact_scenes, &detectors()).plain()?;
         println!("{}", evaluate::format_detection(&rows));
     }
     if let Some(p) = &a.json {

@@ -156,3 +156,25 @@ fn families_import_into_folders_and_one_can_be_left_out() {
     assert!(!none.status.success());
     assert!(String::from_utf8_lossy(&none.stderr).contains("selected folders"));
 }
+
+#[test]
+fn eval_measures_unlabelled_scenes_by_their_noise_free_depth() {
+    // Another renderer's scenes may come without labels: the exact-geometry measures need only the
+    // noise-free depth, the thesis's tables need labels.
+    let dir = tempfile::tempdir().unwrap();
+    let (synth, store) = (dir.path().join("scenes"), dir.path().join("store"));
+    let p = |p: &Path| p.to_str().unwrap().to_string();
+    grasplab(&["synth", "--out", &p(&synth), "--scenes", "2", "--seed", "8", "--width", "320", "--height", "240"]);
+    for i in 1..=2 {
+        std::fs::remove_file(synth.join(format!("scene-{i:04}.labels.json"))).unwrap();
+    }
+    grasplab(&["import", &p(&synth), "--data", &p(&store), "--folder", "other"]);
+    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
+    let common = ["eval", "--data", &p(&store), "--models", &p(&models), "--model", "grasp-depth", "--all"];
+    let out = grasplab(&[&common[..], &["--no-tables", "--balanced-poses", "10"]].concat());
+    assert!(out.contains("| all | 2 | 20 |"), "{out}");
+    // Without --no-tables there is nothing to tabulate: an error that says what to do instead.
+    let tables = Command::new(env!("CARGO_BIN_EXE_grasplab")).args(common).output().unwrap();
+    assert!(!tables.status.success());
+    assert!(String::from_utf8_lossy(&tables.stderr).contains("--no-tables"), "{tables:?}");
+}
