@@ -282,9 +282,10 @@ class HeightMap:
 
 
 # ---------------------------------------------------------------------------------------------- scene
-def scene(seed, family=None, width=None, height=None):
+def scene(seed, family=None, width=None, height=None, scale=1.0):
     """Render one scene: a dict of sensor depth and noise-free depth (metres, 0 = no reading), IR (uint8
-    or uint16), each pixel's albedo, fx, depth unit and family."""
+    or uint16), each pixel's albedo, fx, depth unit and family. `scale` renders the same scene at that
+    many times the resolution (and fx)."""
     rng = np.random.default_rng(seed)
     family = family or FAMILIES[rng.integers(len(FAMILIES))]
     width, height = width or int(rng.choice([640, 848])), height or 480
@@ -292,6 +293,9 @@ def scene(seed, family=None, width=None, height=None):
     cam_h = rng.uniform(0.45, 0.9)
     unit = float(rng.choice(DEPTH_UNITS))
     cx, cy = (width - 1) / 2 + rng.uniform(-12, 12), (height - 1) / 2 + rng.uniform(-8, 8)
+    # The same view at `scale` times the resolution (as a sensor's larger mode): more pixels, same scene.
+    width, height, fx = round(width * scale), round(height * scale), fx * scale
+    cx, cy = (cx + 0.5) * scale - 0.5, (cy + 0.5) * scale - 0.5
     # Camera frame: x right, y down, z forward; looking down at the floor z = 0, tilted a little.
     tilt = rot_x(rng.uniform(-0.12, 0.12)) @ rot_y(rng.uniform(-0.12, 0.12))
     cam_rot = tilt @ np.diag([1.0, -1.0, -1.0])
@@ -404,21 +408,44 @@ def write(s, out: Path, name: str):
     (out / f"{name}.json").write_text(json.dumps(meta, indent=1))
 
 
+def contact_sheet(scenes, path: Path, tile=(320, 240)):
+    """Depth (near bright, no reading black) above IR for each scene, side by side, as one PNG."""
+    sheet = Image.new("L", (tile[0] * len(scenes), tile[1] * 2))
+    for i, s in enumerate(scenes):
+        d = s["depth"]
+        valid = d > 0
+        lo, hi = (np.quantile(d[valid], [0.01, 0.99]) if valid.any() else (0.0, 1.0))
+        grey = np.where(valid, 40 + 215 * np.clip((hi - d) / max(hi - lo, 1e-6), 0, 1), 0).astype(np.uint8)
+        ir = s["ir"].astype(float) / (257.0 if s["ir"].dtype == np.uint16 else 1.0)
+        for row, img in enumerate((grey, np.clip(ir, 0, 255).astype(np.uint8))):
+            sheet.paste(Image.fromarray(img).resize(tile), (tile[0] * i, tile[1] * row))
+    sheet.save(path)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--scenes", type=int, default=8)
     ap.add_argument("--seed", type=int, default=9000)
     ap.add_argument("--family", choices=FAMILIES, help="one family (default: each scene draws one)")
+    ap.add_argument("--scale", type=float, default=1.0,
+                    help="the same scenes at this many times the resolution and fx (e.g. 2: 1280×960)")
+    ap.add_argument("--contact-sheet", type=Path, help="also write the scenes' depth and IR side by side here")
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
+    shown = []
     for i in range(args.scenes):
         # One stream per (seed, scene, family): one family's scenes get other cameras than another's.
         family_index = FAMILIES.index(args.family) + 1 if args.family else 0
-        s = scene(int(np.random.SeedSequence([args.seed, i, family_index]).generate_state(1)[0]), args.family)
+        s = scene(int(np.random.SeedSequence([args.seed, i, family_index]).generate_state(1)[0]), args.family,
+                  scale=args.scale)
         write(s, args.out, f"foreign-{args.seed}-{i:03d}")
+        if args.contact_sheet:
+            shown.append(s)
         print(f"foreign-{args.seed}-{i:03d} ({s['family']}, fx {s['fx']:.0f}, unit {s['unit']}, "
               f"{s['depth'].shape[1]}x{s['depth'].shape[0]}, {100 * (s['depth'] == 0).mean():.0f}% no reading)")
+    if args.contact_sheet:
+        contact_sheet(shown, args.contact_sheet)
 
 
 if __name__ == "__main__":

@@ -69,6 +69,10 @@ def test_scenes_are_deterministic_and_dark_parts_drop_out_more():
     a, b = foreign.scene(77, "f-heap", 320, 240), foreign.scene(77, "f-heap", 320, 240)
     for k in ("depth", "clean", "ir"):
         assert np.array_equal(a[k], b[k])
+    # --scale: the same scene at twice the resolution and fx (so the same metric sizes).
+    twice = foreign.scene(77, "f-heap", 320, 240, scale=2)
+    assert twice["clean"].shape == (480, 640) and twice["fx"] == 2 * a["fx"]
+    assert abs(np.median(twice["clean"]) - np.median(a["clean"])) < 0.002
     c = foreign.scene(78, "f-heap", 320, 240)
     assert not np.array_equal(a["clean"], c["clean"])
     assert a["unit"] in foreign.DEPTH_UNITS and 420 <= a["fx"] <= 680
