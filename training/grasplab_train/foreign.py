@@ -37,16 +37,19 @@ DEPTH_UNITS = (0.001, 0.0001, 0.000125)
 
 # ---------------------------------------------------------------------------------------------- geometry
 def rot_x(a):
+    """Rotation by `a` radians about the x axis."""
     c, s = np.cos(a), np.sin(a)
     return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
 
 
 def rot_y(a):
+    """Rotation by `a` radians about the y axis."""
     c, s = np.cos(a), np.sin(a)
     return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
 
 
 def rot_z(a):
+    """Rotation by `a` radians about the z axis."""
     c, s = np.cos(a), np.sin(a)
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
 
@@ -267,16 +270,19 @@ class HeightMap:
         self.top = np.zeros(gx.size)
 
     def window(self, p):
+        """`cast`'s window: the grid rays within the solid's bounding sphere, seen from above."""
         r, (x, y) = p.radius(), p.pos[:2]
         i0, i1 = np.searchsorted(self.xs, [x - r - self.step, x + r + self.step])
         j0, j1 = np.searchsorted(self.ys, [y - r - self.step, y + r + self.step])
         return (np.arange(j0, j1)[:, None] * len(self.xs) + np.arange(i0, i1)[None, :]).ravel()
 
     def footprint(self, prims):
+        """Where on the grid the solids lie, and the height of their top there."""
         t, _, _ = cast(prims, self.origins, self.down, self.window)
         return np.isfinite(t), 2.0 - t
 
     def add(self, prims):
+        """Raise the map to the top of the solids where they are higher."""
         hit, z = self.footprint(prims)
         self.top = np.where(hit, np.maximum(self.top, z), self.top)
 
@@ -423,6 +429,7 @@ def contact_sheet(scenes, path: Path, tile=(320, 240)):
 
 
 def main():
+    """The command line (module docs)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--scenes", type=int, default=8)
