@@ -5,7 +5,8 @@
 //! - `multigrasp/640x480`: `method=thesis`, SPEC §8 in full, 165 patches × 900 poses plus 36 re-evaluated angles
 //!   per patch with positives (issue target: ≤ 300 ms p50 on the 2-core development machine).
 //! - `classify/900-poses-one-patch`: `scoring::classify` as `POST /classify` runs it, on 900
-//!   poses sharing one patch cut from the image (SPEC §5): the trunk once (target: ≤ 5 ms).
+//!   poses sharing one patch cut from the image (SPEC §5): the trunk once (target: ≤ 5 ms);
+//!   `…-whole` the same without scoring the poses as two halves side by side.
 //! - `parts/*`: the pieces — patch extraction, trunk, head over 900 poses.
 //! - `remote/multigrasp-exact/640x480`: the default method with the network on a second
 //!   grasplab in role inference over loopback HTTP (`serve --backend`; each candidate patch one
@@ -55,6 +56,18 @@ fn bench(c: &mut Criterion) {
             .collect();
         g.bench_function("classify/900-poses-one-patch", |b| {
             b.iter(|| scoring::classify(&model, &shot, &image_poses).expect("classify"))
+        });
+        // The same in one piece (as below SPLIT_POSES poses): the trunk beside the whole
+        // encoding, then the joint part over all 900 on one core.
+        let patch_poses = scoring::patch_poses(&crop, &image_poses);
+        g.bench_function("classify/900-poses-one-patch-whole", |b| {
+            b.iter(|| {
+                let (features, encoded) = rayon::join(
+                    || model.features(&patch_for(&model, &shot, &crop).expect("patch")),
+                    || model.encode(&patch_poses),
+                );
+                model.score_encoded(&features.expect("trunk"), &encoded.expect("encode")).expect("joint")
+            })
         });
         g.bench_function("parts/extract-patch", |b| b.iter(|| patch_for(&model, &shot, &crop).expect("patch")));
         let refs = patch_for(&model, &shot, &crop).expect("patch");

@@ -330,6 +330,11 @@ impl Model {
         }
     }
 
+    /// Whether the network runs here through tract (not on a remote inference server).
+    pub fn is_local(&self) -> bool {
+        self.plans().is_some()
+    }
+
     fn plans(&self) -> Option<&onnx::Plans> {
         match &self.engine {
             Engine::Local(p) => Some(p),

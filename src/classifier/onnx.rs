@@ -19,9 +19,10 @@ use crate::patch::INPUT_SIZE;
 pub(super) type Plan = Arc<TypedSimplePlan>;
 
 /// Pose counts that also get plans of fixed size — multigrasp's 36 re-evaluated angles and its
-/// 5×5×36 grid (SPEC §8): tract plans a known shape better than a symbolic one (measured: the
-/// joint part over 900 poses 0.49 → 0.33 ms).
-pub const FIXED_POSE_COUNTS: [usize; 2] = [36, 900];
+/// 5×5×36 grid (SPEC §8), and half that grid (`scoring::classify` scores 900 poses of one patch
+/// as two halves): tract plans a known shape better than a symbolic one (measured: the joint
+/// part over 900 poses 0.49 → 0.33 ms).
+pub const FIXED_POSE_COUNTS: [usize; 3] = [36, 450, 900];
 
 /// The pose and joint plans for one pose count.
 pub(super) struct PosePlans {

@@ -46,8 +46,8 @@ fn split_plans_equal_the_unsplit_graph_and_one_pose_at_a_time() {
     let mut rng = Rng::new(11);
     for name in ["grasp-ir-depth", "grasp-depth"] {
         let m = model(name);
-        // 300: the symbolic plans; 36 and 900: the fixed-size ones (FIXED_POSE_COUNTS).
-        for n in [300, 36, 900] {
+        // 300: the symbolic plans; 36, 450 and 900: the fixed-size ones (FIXED_POSE_COUNTS).
+        for n in [300, 36, 450, 900] {
             let refs = random_patch(&mut rng, m.channels.len());
             let poses = random_poses(&mut rng, n);
             let shared = m.score(&refs, &poses).unwrap();
@@ -94,6 +94,22 @@ fn image_poses_score_as_their_spec_patch_does() {
         let (u, v) = crop.to_patch(p.x, p.y);
         let direct = m.score_unsplit(&refs, &[(u as f32, v as f32, p.theta as f32)]).unwrap()[0];
         assert!((s - direct).abs() < 1e-4, "pose {p:?}: served {s} vs direct {direct}");
+    }
+    // Many poses on one patch are encoded and scored in two halves side by side (SPLIT_POSES):
+    // the same scores, in the poses' order (900 and an odd 301, at two centres).
+    let many: Vec<GraspPose> = (0..900)
+        .map(|k| GraspPose::new(160.0, 120.0, k as f64 * 0.0035))
+        .chain((0..301).map(|k| GraspPose::new(100.0, 80.0, k as f64 * 0.01)))
+        .collect();
+    const { assert!(301 >= grasplab::scoring::SPLIT_POSES) };
+    let scores = classify(&m, &frame, &many).unwrap();
+    for (part, at) in [(&many[..900], 0), (&many[900..], 900)] {
+        let crop = frame.crop_at(part[0].x, part[0].y).unwrap();
+        let refs = patch_for(&m, &frame, &crop).unwrap();
+        let direct = m.score_unsplit(&refs, &grasplab::scoring::patch_poses(&crop, part)).unwrap();
+        for (k, d) in direct.iter().enumerate() {
+            assert!((scores[at + k] - d).abs() < 1e-4, "pose {}: served {} vs direct {d}", at + k, scores[at + k]);
+        }
     }
     // A depth-only frame cannot feed the IR model.
     let no_ir = Shot { ir: None, ..frame };
