@@ -250,15 +250,17 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
     } else {
         scenes.clone()
     };
-    if scenes.is_empty() && (!a.no_tables || exact_scenes.is_empty()) {
+    if exact_scenes.is_empty() {
         return Err(CliError::msg(format!(
-            "{} has no labelled scene to evaluate (--all --no-tables measures unlabelled scenes with a noise-free \
-             depth)",
+            "{} has no labelled scene to evaluate (--all also measures unlabelled scenes by their noise-free depth)",
             a.data.data.display()
         )));
     }
+    if scenes.is_empty() && !a.no_tables {
+        eprintln!("no labelled scene: the thesis's tables are skipped, the measures on exact geometry follow");
+    }
     let opts = Options { seed: a.split.seed, ..Default::default() };
-    let tables = if a.no_tables {
+    let tables = if a.no_tables || scenes.is_empty() {
         evaluate::Tables::default()
     } else {
         let started = Instant::now();

@@ -173,8 +173,17 @@ fn eval_measures_unlabelled_scenes_by_their_noise_free_depth() {
     let common = ["eval", "--data", &p(&store), "--models", &p(&models), "--model", "grasp-depth", "--all"];
     let out = grasplab(&[&common[..], &["--no-tables", "--balanced-poses", "10"]].concat());
     assert!(out.contains("| all | 2 | 20 |"), "{out}");
-    // Without --no-tables there is nothing to tabulate: an error that says what to do instead.
-    let tables = Command::new(env!("CARGO_BIN_EXE_grasplab")).args(common).output().unwrap();
-    assert!(!tables.status.success());
-    assert!(String::from_utf8_lossy(&tables.stderr).contains("--no-tables"), "{tables:?}");
+    // Without --no-tables the tables, having no labels, are skipped and said to be.
+    let skipped = Command::new(env!("CARGO_BIN_EXE_grasplab"))
+        .args([&common[..], &["--balanced-poses", "10"]].concat())
+        .output()
+        .unwrap();
+    assert!(skipped.status.success(), "{skipped:?}");
+    assert!(String::from_utf8_lossy(&skipped.stderr).contains("tables are skipped"), "{skipped:?}");
+    assert!(String::from_utf8_lossy(&skipped.stdout).contains("| all | 2 | 20 |"), "{skipped:?}");
+    assert!(!String::from_utf8_lossy(&skipped.stdout).contains("Table 3.1"), "{skipped:?}");
+    // The validation split holds labelled scenes only: without --all an error that names it.
+    let split = Command::new(env!("CARGO_BIN_EXE_grasplab")).args(&common[..common.len() - 1]).output().unwrap();
+    assert!(!split.status.success());
+    assert!(String::from_utf8_lossy(&split.stderr).contains("--all"), "{split:?}");
 }
