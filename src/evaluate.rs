@@ -394,8 +394,9 @@ fn tally_exact(exact: &ExactLabels, samples: &[Sample], report: &mut Report) {
     }
 }
 
-/// The report as the thesis's two tables, ours beside the thesis's row.
-pub fn format_tables(model: &str, r: &Report) -> String {
+/// The report as the thesis's two tables, ours beside the thesis's row, with the row at 0.9 as
+/// `interval` (the report's [`Report::interval_09`], worked out once by the caller) where given.
+pub fn format_tables(model: &str, r: &Report, interval: Option<&Interval>) -> String {
     let mut out = String::new();
     let thesis = thesis_row(model);
     let _ = writeln!(
@@ -440,8 +441,7 @@ pub fn format_tables(model: &str, r: &Report) -> String {
             v[3]
         );
     }
-    let interval = r.interval_09(thesis);
-    if let Some(i) = &interval {
+    if let Some(i) = interval {
         let _ = writeln!(
             out,
             "| 0.9, 95 % over scenes | {:.1}–{:.1} % | {:.1}–{:.1} % | {:.1}–{:.1} % | {:.1}–{:.1}° |",
@@ -464,7 +464,7 @@ pub fn format_tables(model: &str, r: &Report) -> String {
     if let Some(v) = thesis {
         let _ = writeln!(out, "| thesis 0.9 | {:.0} % |", 100.0 * v[4]);
     }
-    if let Some(i) = &interval {
+    if let Some(i) = interval {
         let _ = writeln!(
             out,
             "| 0.9, 95 % over scenes | {:.1}–{:.1} % |",

@@ -260,20 +260,23 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
         eprintln!("no labelled scene: the thesis's tables are skipped, the measures on exact geometry follow");
     }
     let opts = Options { seed: a.split.seed, ..Default::default() };
-    let tables = if a.no_tables || scenes.is_empty() {
-        evaluate::Tables::default()
+    let thesis = evaluate::thesis_row(&a.model);
+    // The row at 0.9 over scenes, in the thesis's protocol and as served: printed and in --json.
+    let (tables, [interval_09, served_interval_09]) = if a.no_tables || scenes.is_empty() {
+        (evaluate::Tables::default(), [None, None])
     } else {
         let started = Instant::now();
         let tables = evaluate::evaluate(&store, &model, &scenes, &opts).plain()?;
-        println!("{}", evaluate::format_tables(&a.model, &tables.thesis));
+        let intervals = [tables.thesis.interval_09(thesis), tables.served.interval_09(thesis)];
+        println!("{}", evaluate::format_tables(&a.model, &tables.thesis, intervals[0].as_ref()));
         println!(
             "\nThe same tables as served: one patch's grid poses per label (at most {} positions, every angle), each \
              scored as /classify scores it, on a patch sized and centred on the pose\n",
             evaluate::SERVED_POSITIONS
         );
-        println!("{}", evaluate::format_tables(&a.model, &tables.served));
+        println!("{}", evaluate::format_tables(&a.model, &tables.served, intervals[1].as_ref()));
         println!("({:.1} s)", started.elapsed().as_secs_f64());
-        tables
+        (tables, intervals)
     };
     let mut balanced = Vec::new();
     if a.balanced_poses > 0 {
@@ -306,13 +309,12 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
             interval_09: Option<evaluate::Interval>,
             served_interval_09: Option<evaluate::Interval>,
         }
-        let thesis = evaluate::thesis_row(&a.model);
         let json = Json {
             report: &tables.thesis,
             balanced: &balanced,
             served: &tables.served,
-            interval_09: tables.thesis.interval_09(thesis),
-            served_interval_09: tables.served.interval_09(thesis),
+            interval_09,
+            served_interval_09,
         };
         write(p, serde_json::to_string_pretty(&json).context("cannot encode the report")?.as_bytes())?;
     }
