@@ -190,13 +190,17 @@ class Camera:
     def __init__(self, rot, pos, fx, cx, cy, width, height):
         self.rot, self.pos = np.asarray(rot, float), np.asarray(pos, float)
         self.fx, self.cx, self.cy, self.width, self.height = fx, cx, cy, width, height
+        self._rays = None
 
     def rays(self):
         """World directions of every pixel's ray (row-major), scaled so the camera-frame z is 1: a ray's
-        parameter at a hit is the depth there."""
-        us, vs = np.meshgrid(np.arange(self.width), np.arange(self.height))
-        rays = np.stack([(us - self.cx) / self.fx, (vs - self.cy) / self.fx, np.ones(us.shape)], axis=-1)
-        return rays.reshape(-1, 3) @ self.rot.T
+        parameter at a hit is the depth there. Worked out once per camera (the scene and its second
+        imager both cast them)."""
+        if self._rays is None:
+            us, vs = np.meshgrid(np.arange(self.width), np.arange(self.height))
+            rays = np.stack([(us - self.cx) / self.fx, (vs - self.cy) / self.fx, np.ones(us.shape)], axis=-1)
+            self._rays = rays.reshape(-1, 3) @ self.rot.T
+        return self._rays
 
     def window(self, origin):
         """`cast`'s window for this image grid seen from `origin` (the camera or its second imager)."""
