@@ -13,26 +13,51 @@ HARD = 3
 CENTRED = 3
 
 
-class Split:
-    """One split (train/ or val/) held in memory as tensors."""
+def _roots(root) -> list[Path]:
+    return [Path(r) for r in root] if isinstance(root, (list, tuple)) else [Path(root)]
 
-    def __init__(self, root: Path, name: str, channels: str):
-        d = Path(root) / name
-        self.patches = torch.from_numpy(np.ascontiguousarray(np.load(d / "patches.npy")[:, CHANNELS[channels]]))
-        self.poses = torch.from_numpy(np.load(d / "poses.npy"))
-        self.pose_patch = torch.from_numpy(np.load(d / "pose_patch.npy"))
-        self.success = torch.from_numpy(np.load(d / "pose_success.npy").astype(np.int64))
-        self.patch_class = np.load(d / "patch_class.npy")
+
+def _patches(dirs: list[Path], channels: list[int]) -> np.ndarray:
+    """Every export's patches of the chosen channels in one array, read through a memory map so that each byte
+    is copied once (two 6 GB exports fit in memory beside each other, not twice over)."""
+    maps = [np.load(d / "patches.npy", mmap_mode="r") for d in dirs]
+    out = np.empty((sum(len(m) for m in maps), len(channels)) + maps[0].shape[2:], dtype=maps[0].dtype)
+    at = 0
+    for m in maps:
+        for i in range(0, len(m), 4096):
+            chunk = m[i : i + 4096][:, channels]
+            out[at : at + len(chunk)] = chunk
+            at += len(chunk)
+    return out
+
+
+class Split:
+    """One split (train/ or val/) held in memory as tensors; given several exports, their splits one after
+    another (poses keep pointing at their own patches)."""
+
+    def __init__(self, root: Path | list[Path], name: str, channels: str):
+        dirs = [r / name for r in _roots(root)]
+        self.patches = torch.from_numpy(_patches(dirs, CHANNELS[channels]))
+        self.poses = torch.from_numpy(np.concatenate([np.load(d / "poses.npy") for d in dirs]))
+        self.patch_class = np.concatenate([np.load(d / "patch_class.npy") for d in dirs])
+        pose_patch, offset = [], 0
+        for d in dirs:
+            own = np.load(d / "pose_patch.npy")
+            pose_patch.append(own + own.dtype.type(offset))
+            offset += len(np.load(d / "patch_class.npy"))
+        self.pose_patch = torch.from_numpy(np.concatenate(pose_patch))
+        self.success = torch.from_numpy(np.concatenate([np.load(d / "pose_success.npy") for d in dirs]).astype(np.int64))
         # Exact robustness per pose (exports before pose_robustness.npy: the class itself).
-        robust_path = d / "pose_robustness.npy"
-        self.robustness = (torch.from_numpy(np.load(robust_path)) if robust_path.exists()
-                           else self.success.float())
+        self.robustness = torch.from_numpy(np.concatenate([
+            np.load(d / "pose_robustness.npy") if (d / "pose_robustness.npy").exists()
+            else np.load(d / "pose_success.npy").astype(np.float32) for d in dirs]).astype(np.float32))
         self.positive = torch.nonzero(self.success == 1).flatten()
         self.negative = torch.nonzero(self.success == 0).flatten()
         # How each pose was drawn (exports before pose_kind.npy: all "label grid"); 3 = a hard negative
         # beside a SPEC §3 positive (within 6 px, 30°).
-        kind_path = d / "pose_kind.npy"
-        self.kind = torch.from_numpy(np.load(kind_path).astype(np.int64)) if kind_path.exists() else torch.zeros_like(self.success)
+        self.kind = torch.from_numpy(np.concatenate([
+            np.load(d / "pose_kind.npy") if (d / "pose_kind.npy").exists()
+            else np.zeros(len(np.load(d / "pose_success.npy")), dtype=np.uint8) for d in dirs]).astype(np.int64))
         self.hard = torch.nonzero((self.success == 0) & (self.kind == HARD)).flatten()
         # Poses of centred patches, by class, for batches that mix them in at a chosen share.
         centred = torch.from_numpy(self.patch_class == CENTRED)[self.pose_patch]
@@ -84,8 +109,20 @@ class Split:
         return torch.where(want_pos, pos, neg)
 
 
-def read_index(root: Path) -> dict:
-    return json.loads((Path(root) / "index.json").read_text())
+def read_index(root: Path | list[Path]) -> dict:
+    """The export's index.json; of several exports, the first's, with the scene and patch counts summed (they
+    must agree on channels, normalisation and gripper, or their patches would mean different things)."""
+    indices = [json.loads((r / "index.json").read_text()) for r in _roots(root)]
+    first = dict(indices[0])
+    for other in indices[1:]:
+        for key in ("channels", "normalisation", "depth_normalisation", "gripper"):
+            if other.get(key) != first.get(key):
+                raise ValueError(f"the exports differ in {key!r}: {first.get(key)!r} against {other.get(key)!r}")
+    for split in ("train", "val"):
+        first[split] = dict(first[split])
+        first[split]["scenes"] = [s for i in indices for s in i[split]["scenes"]]
+        first[split]["patches"] = sum(i[split]["patches"] for i in indices)
+    return first
 
 
 def balanced_batch(split: Split, size: int, gen: torch.Generator, hard_share: float | None = None,

@@ -108,7 +108,8 @@ def export_onnx(net: GraspNet, path: Path, channels: int):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--data", required=True, type=Path)
+    ap.add_argument("--data", required=True, type=Path, nargs="+",
+                    help="one `grasplab dataset` export, or several trained on as one (same channels and gripper)")
     ap.add_argument("--channels", choices=["ir,depth", "depth"], required=True)
     ap.add_argument("--out", required=True, type=Path, help="path without extension: writes .onnx, .json, .log.jsonl")
     ap.add_argument("--steps", type=int, default=800)
@@ -244,12 +245,12 @@ def main(argv=None):
         "gripper": index["gripper"],
         "patch_sizing": "side = fx * 2 * stroke / z at the pose centre (SPEC §5), fx from the scene",
         "data": {
-            "dataset": str(args.data),
+            "dataset": ", ".join(str(d) for d in args.data),
             "train_scenes": len(index["train"]["scenes"]),
             "val_scenes": len(index["val"]["scenes"]),
             "train_patches": index["train"]["patches"],
             "val_patches": index["val"]["patches"],
-            "dataset_seed": index["seed"],
+            "dataset_seed": index["seed"] if len(args.data) == 1 else [read_index(d)["seed"] for d in args.data],
             "label_rule": index.get("label_rule", "spec5"),
             "tolerance": index.get("tolerance"),
             "selection": index.get("selection"),

@@ -14,7 +14,7 @@ import torch
 
 from grasplab_train import average, from_onnx, train
 from grasplab_train.average import training_batches
-from grasplab_train.data import Split, balanced_batch
+from grasplab_train.data import Split, balanced_batch, read_index
 from grasplab_train.model import GraspNet, ServedModel, load_checkpoint, local_features, rotate
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -39,6 +39,16 @@ def test_two_steps_export_and_tract_agree(tmp_path):
     # Each pose's exact robustness comes with it: above 0 where the pose is positive.
     positive = split.success == 1
     assert torch.all((split.robustness > 0) == positive) and torch.any(split.robustness[positive] < 1)
+    # Two exports trained on as one: the second's poses still point at its own patches.
+    both = Split([tmp_path / "ds", tmp_path / "ds"], "train", "depth")
+    n, m = len(split), len(split.patches)
+    assert len(both) == 2 * n and len(both.patches) == 2 * m and len(both.centred_first) == 2 * len(split.centred_first)
+    assert torch.equal(both.pose_patch[n:], split.pose_patch + m) and torch.equal(both.patches[m:], split.patches)
+    assert torch.equal(both.kind[n:], split.kind) and torch.equal(both.robustness[n:], split.robustness)
+    assert torch.equal(both.pos_start[m:], split.pos_start + len(split.positive))
+    twice = read_index([tmp_path / "ds", tmp_path / "ds"])
+    assert twice["train"]["patches"] == 2 * index["train"]["patches"]
+    assert len(twice["val"]["scenes"]) == 2 * len(index["val"]["scenes"])
 
     out = tmp_path / "model" / "tiny"
     train.main(["--data", str(tmp_path / "ds"), "--channels", "ir,depth", "--out", str(out), "--steps", "2",
