@@ -1,0 +1,182 @@
+"""Bin scenes from a renderer and objects that are not ours: Bullet's physics and TinyRenderer (pybullet).
+
+`grasplab synth` and `foreign.py` were both written here, so the scenes they make share our idea of what a bin
+and a part look like. This module takes both from elsewhere: the objects are pybullet_data's (its 1000
+procedurally generated `random_urdfs` meshes, used in published grasping work, and its jenga block, lego brick,
+domino and duck), dropped into pybullet_data's `traybox` (or onto its plane) and left to settle by Bullet's
+physics; the depth is pybullet's own z-buffer (ER_TINY_RENDERER, CPU, no display) read back as metric z. The
+sensor is a stereo pair again, but found another way than in `foreign.py`: the scene is rendered a second time
+from the second imager, and a pixel the second imager's z-buffer does not see is a shadow (no reading). On top:
+disparity noise and quantisation, dark objects dropping out, steep faces, speckle holes. The IR image is
+TinyRenderer's shaded grey image, with and without projector dots. It writes the layout `grasplab import`
+reads, without labels (SPEC §9's measures need only the noise-free depth):
+
+    python -m grasplab_train.bullet --out DIR --scenes 8 --seed 9700 [--family NAME]
+
+Families: `b-random` (the random meshes), `b-blocks` (jenga, lego, domino), `b-heap` (both, and the duck).
+Deterministic per seed (Bullet in DIRECT mode with deterministic pair ordering).
+"""
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import pybullet as pb
+import pybullet_data
+from PIL import Image
+
+from .foreign import contact_sheet, write
+
+FAMILIES = ("b-random", "b-blocks", "b-heap")
+BASELINE = 0.05  # metres between the two imagers
+DEPTH_UNITS = (0.001, 0.0001)
+NEAR, FAR = 0.1, 3.0  # the z-buffer's clipping planes (metres)
+# pybullet_data's other small objects: (path, scale range). Jenga's block is 1.5 × 2.5 × 7.5 cm at scale 1.
+BLOCKS = (("jenga/jenga.urdf", (0.7, 1.1)), ("lego/lego.urdf", (1.0, 2.0)), ("domino/domino.urdf", (0.8, 1.4)))
+DUCK = ("duck_vhacd.urdf", (0.4, 0.7))
+
+
+def _object(rng, family):
+    """One object to drop: its URDF path and scale."""
+    choice = family if family != "b-heap" else str(rng.choice(["b-random", "b-blocks", "duck"], p=[0.55, 0.4, 0.05]))
+    if choice == "b-random":
+        i = int(rng.integers(1000))
+        return f"random_urdfs/{i:03d}/{i:03d}.urdf", rng.uniform(0.6, 1.2)
+    path, (lo, hi) = DUCK if choice == "duck" else BLOCKS[rng.integers(len(BLOCKS))]
+    return path, rng.uniform(lo, hi)
+
+
+def _render(client, eye, forward, up, width, height, fx, light):
+    """Depth (camera z, metres; 0 where nothing within FAR), grey image and object ids from one camera."""
+    fovy = 2 * np.degrees(np.arctan(height / 2 / fx))
+    view = pb.computeViewMatrix(eye.tolist(), (eye + forward).tolist(), up.tolist(), physicsClientId=client)
+    proj = pb.computeProjectionMatrixFOV(fovy, width / height, NEAR, FAR, physicsClientId=client)
+    _, _, rgba, zbuf, seg = pb.getCameraImage(width, height, view, proj, renderer=pb.ER_TINY_RENDERER,
+                                              lightDirection=light.tolist(), shadow=0, physicsClientId=client)
+    zbuf = np.asarray(zbuf, dtype=np.float64).reshape(height, width)
+    z = FAR * NEAR / (FAR - (FAR - NEAR) * zbuf)
+    z[zbuf >= 1.0 - 1e-7] = 0.0
+    rgb = np.asarray(rgba, dtype=np.float64).reshape(height, width, 4)[..., :3]
+    return z, rgb @ np.array([0.299, 0.587, 0.114]), np.asarray(seg).reshape(height, width)
+
+
+def second_imager_sees(clean, second, fx):
+    """Which pixels of the first imager's z-buffer `clean` the second imager, BASELINE to its right (image +x)
+    with the same orientation, sees too: the point reprojected into its z-buffer `second` is the nearest thing
+    there. Elsewhere a stereo sensor matches nothing (its shadow), and the left band it never sees."""
+    height, width = clean.shape
+    v, u = np.mgrid[0:height, 0:width]
+    z = np.where(clean > 0, clean, np.inf)
+    u2 = np.round(u - fx * BASELINE / z).astype(np.int64)
+    inside = (u2 >= 0) & (u2 < width) & (clean > 0)
+    seen = np.zeros_like(inside)
+    seen[inside] = np.abs(second[v[inside], u2[inside]] - clean[inside]) < 0.003 + 0.01 * clean[inside]
+    return seen
+
+
+def scene(seed, family=None, width=None, height=None):
+    """Drop, settle and render one scene: the dict `foreign.write` takes (sensor and noise-free depth in metres,
+    IR, fx, depth unit, family, seed), and which pixels show a dark object."""
+    rng = np.random.default_rng(seed)
+    family = family or FAMILIES[rng.integers(len(FAMILIES))]
+    width, height = width or int(rng.choice([640, 848])), height or 480
+    fx = rng.uniform(400, 650)
+    unit = float(rng.choice(DEPTH_UNITS))
+    client = pb.connect(pb.DIRECT)
+    try:
+        pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=client)
+        pb.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=client)
+        pb.setGravity(0, 0, -9.81, physicsClientId=client)
+        pb.loadURDF("plane.urdf", physicsClientId=client)
+        in_tray = rng.random() < 0.75
+        tray_scale = rng.uniform(0.45, 0.8)
+        if in_tray:  # pybullet's tray: 0.6 m square at scale 1, walls sloped outwards
+            tray = pb.loadURDF("tray/traybox.urdf", [0, 0, 0], pb.getQuaternionFromEuler([0, 0, rng.uniform(-0.3, 0.3)]),
+                               globalScaling=tray_scale, useFixedBase=True, physicsClientId=client)
+            pb.changeVisualShape(tray, -1, rgbaColor=[*([rng.uniform(0.2, 0.9)] * 3), 1], physicsClientId=client)
+        spread = 0.17 * tray_scale / 0.6 if in_tray else 0.12
+        bodies = []
+        for _ in range(int(rng.integers(8, 26))):
+            path, scale = _object(rng, family)
+            pos = [rng.uniform(-spread, spread), rng.uniform(-spread, spread), rng.uniform(0.12, 0.25)]
+            orn = pb.getQuaternionFromEuler(rng.uniform(0, 2 * np.pi, 3).tolist())
+            body = pb.loadURDF(path, pos, orn, globalScaling=scale, physicsClientId=client)
+            grey = rng.uniform(0.03, 0.15) if rng.random() < 0.3 else rng.uniform(0.35, 0.95)
+            tint = np.clip(grey * rng.uniform(0.85, 1.15, 3), 0, 1)
+            pb.changeVisualShape(body, -1, rgbaColor=[*tint, 1], physicsClientId=client)
+            bodies.append((body, grey))
+            for _ in range(60):
+                pb.stepSimulation(physicsClientId=client)
+        for _ in range(480):
+            pb.stepSimulation(physicsClientId=client)
+
+        # A camera above the bin looking down, a little tilted and off centre.
+        cam_h = rng.uniform(0.45, 0.9)
+        eye = np.array([rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03), cam_h])
+        target = np.array([rng.uniform(-0.04, 0.04), rng.uniform(-0.04, 0.04), 0.0])
+        forward = (target - eye) / np.linalg.norm(target - eye)
+        yaw = rng.uniform(0, 2 * np.pi)
+        up = np.cross(forward, np.cross(np.array([np.cos(yaw), np.sin(yaw), 0.0]), forward))
+        up /= np.linalg.norm(up)
+        right = np.cross(forward, up)  # image +x
+        light = np.array([rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(1.5, 3)])
+        clean, grey_img, seg = _render(client, eye, forward, up, width, height, fx, light)
+        second, _, _ = _render(client, eye + BASELINE * right, forward, up, width, height, fx, light)
+        dark_ids = [b for b, g in bodies if g < 0.2]
+    finally:
+        pb.disconnect(client)
+
+    seen = second_imager_sees(clean, second, fx)
+
+    # Disparity noise and sub-pixel quantisation (so depth noise grows with z²), then the depth unit.
+    disp = fx * BASELINE / np.maximum(clean, 1e-6)
+    disp = np.round((disp + rng.normal(0, rng.uniform(0.05, 0.1), disp.shape)) * 16) / 16
+    depth = np.where(seen, fx * BASELINE / np.maximum(disp, 1e-6), 0.0)
+    # Steep faces (from the clean depth's slope) and dark objects (in blobs) return nothing.
+    gy, gx = np.gradient(clean)
+    slope = np.hypot(gx, gy) * fx / np.maximum(clean, 1e-6)
+    depth[slope > np.tan(np.radians(75))] = 0.0
+    coarse = Image.fromarray((rng.random((height // 12 + 2, width // 12 + 2)) * 255).astype(np.uint8))
+    blob = np.asarray(coarse.resize((width, height), Image.BILINEAR), dtype=np.float64) / 255
+    dark = np.isin(seg & ((1 << 24) - 1), dark_ids)
+    depth[dark & (blob < 0.6)] = 0.0
+    depth[rng.random((height, width)) < 0.002] = 0.0
+
+    ir = grey_img * rng.uniform(0.7, 1.0)
+    if rng.random() < 0.5:  # projector dots
+        ir = ir * (0.8 + 0.6 * (rng.random((height, width)) < 0.05))
+    ir = np.clip(ir + rng.normal(0, 2.0, ir.shape), 0, 255).astype(np.uint8)
+    return {"depth": depth, "clean": clean, "ir": ir, "fx": fx, "unit": unit, "family": family,
+            "seed": int(seed), "dark": dark}
+
+
+def main():
+    """The command line (module docs)."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--scenes", type=int, default=8)
+    ap.add_argument("--seed", type=int, default=9700)
+    ap.add_argument("--family", choices=FAMILIES, help="one family (default: each scene draws one)")
+    ap.add_argument("--contact-sheet", type=Path, help="also write the scenes' depth and IR side by side here")
+    args = ap.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    shown = []
+    for i in range(args.scenes):
+        family_index = FAMILIES.index(args.family) + 1 if args.family else 0
+        s = scene(int(np.random.SeedSequence([args.seed, i, family_index]).generate_state(1)[0]), args.family)
+        name = f"bullet-{args.seed}-{i:03d}"
+        write(s, args.out, name)
+        meta = json.loads((args.out / f"{name}.json").read_text())
+        meta["generator"] = "pybullet TinyRenderer, pybullet_data objects (training/grasplab_train/bullet.py)"
+        (args.out / f"{name}.json").write_text(json.dumps(meta, indent=1))
+        if args.contact_sheet:
+            shown.append(s)
+        print(f"{name} ({s['family']}, fx {s['fx']:.0f}, unit {s['unit']}, {s['depth'].shape[1]}x{s['depth'].shape[0]}, "
+              f"{100 * (s['depth'] == 0).mean():.0f}% no reading)", flush=True)
+    if args.contact_sheet:
+        contact_sheet(shown, args.contact_sheet)
+
+
+if __name__ == "__main__":
+    main()
