@@ -10,7 +10,7 @@ use grasplab::demo::DEMO_SCENES;
 use grasplab::imaging::Limits;
 use grasplab::labels::LabelClass;
 use grasplab::progress::Progress;
-use grasplab::synth::{Family, SynthParams};
+use grasplab::synth::{Family, Holes, SynthParams};
 
 use super::args::{CameraArgs, DataArgs};
 use super::{CliError, Context};
@@ -77,6 +77,11 @@ pub struct SynthArgs {
     /// brackets, mixed), or `mix` for one drawn per scene.
     #[arg(long, default_value = MIX, value_parser = parse_family)]
     family: FamilyChoice,
+    /// How the randomised worlds lose readings besides the stereo shadow: `structured` (coherent
+    /// patches on dark surfaces, bands along depth edges, more blobs) or `speckle` (pixel by
+    /// pixel, the scenes the shipped models were trained on).
+    #[arg(long, default_value = "structured", value_parser = parse_holes)]
+    holes: Holes,
     /// Also write a contact sheet of the families (one scene each: IR | depth | RGB) to this PNG.
     #[arg(long)]
     contact_sheet: Option<PathBuf>,
@@ -98,6 +103,13 @@ fn parse_family(s: &str) -> Result<FamilyChoice, String> {
     })
 }
 
+fn parse_holes(s: &str) -> Result<Holes, String> {
+    Holes::ALL.iter().find(|(name, _)| *name == s).map(|&(_, h)| h).ok_or_else(|| {
+        let names: Vec<_> = Holes::ALL.iter().map(|(n, _)| *n).collect();
+        format!("unknown hole layout {s:?}: one of {}", names.join(", "))
+    })
+}
+
 impl TryFrom<&SynthArgs> for SynthParams {
     type Error = CliError;
 
@@ -111,7 +123,7 @@ impl TryFrom<&SynthArgs> for SynthParams {
                 SIDES.end()
             )));
         }
-        Ok(SynthParams { width: a.width, height: a.height, family: a.family, ..Default::default() })
+        Ok(SynthParams { width: a.width, height: a.height, family: a.family, holes: a.holes, ..Default::default() })
     }
 }
 

@@ -107,6 +107,7 @@ use raster::{edge_map, raycast, to_units};
 use sensor::sensor_depth;
 use shading::{ambient_occlusion, render_ir, render_rgb};
 pub use sheet::contact_sheet;
+pub use stereo::Holes;
 pub use world::Family;
 use world::sample_world;
 
@@ -133,6 +134,9 @@ pub struct SynthParams {
     /// `gripper` and `parts` apply to every family; `fx` and `depth_scale` only to the classic
     /// one — the others draw their camera and depth unit.
     pub family: Option<Family>,
+    /// How the randomised worlds' missing readings are laid out (default
+    /// [`Holes::Structured`]; the classic family keeps its own sensor model either way).
+    pub holes: Holes,
 }
 
 impl Default for SynthParams {
@@ -145,6 +149,7 @@ impl Default for SynthParams {
             gripper: Gripper::default(),
             parts: (8, 24),
             family: Some(Family::Classic),
+            holes: Holes::default(),
         }
     }
 }
@@ -231,6 +236,8 @@ fn render_world(seed: u64, params: &SynthParams, family: Family) -> SynthScene {
     let mut ir_rng = root.fork();
     let mut rgb_rng = root.fork();
     let mut label_rng = root.fork();
+    // Forked last, so that the streams above (and what they render) stay those of `Holes::Speckle`.
+    let mut holes_rng = root.fork();
 
     let world = sample_world(&mut layout_rng, params, family);
     let raster = raycast(&world.layout, &world.camera);
@@ -238,7 +245,10 @@ fn render_world(seed: u64, params: &SynthParams, family: Family) -> SynthScene {
     let scale = world.depth_scale;
     let clean_depth = DepthImage::new(w, h, raster.z.iter().map(|&z| to_units(z, scale)).collect(), scale);
     let albedo = albedo(&world.layout, &raster);
-    let (units, shadow) = world.sensor.depth(&raster, &world.camera, &albedo, scale, &mut depth_rng);
+    let (mut units, shadow) = world.sensor.depth(&raster, &world.camera, &albedo, scale, &mut depth_rng);
+    if params.holes == Holes::Structured {
+        stereo::StructuredHoles::sample(&mut holes_rng, raster.w, raster.h).apply(&raster, &albedo, &mut units);
+    }
     let depth = DepthImage::new(w, h, units, scale);
     let ao = ambient_occlusion(&raster);
     let mut ir = render_ir(&world.layout, &raster, &shadow, &ao, &mut ir_rng);
@@ -457,6 +467,27 @@ mod tests {
             .map(|s| (s.fx.round() as i64, (s.depth_scale * 1e4).round() as i64))
             .collect();
         assert!(cams.len() >= 6 && cams.iter().any(|c| c.1 == 1) && cams.iter().any(|c| c.1 == 10), "{cams:?}");
+    }
+
+    #[test]
+    fn structured_holes_only_take_readings_away_from_the_speckle_scene() {
+        let mut more = 0;
+        for (seed, family) in [(3, Family::Links), (4, Family::Cylinders), (5, Family::Mixed)] {
+            let speckle = render(seed, &SynthParams { family: Some(family), holes: Holes::Speckle, ..small() });
+            let structured = render(seed, &SynthParams { family: Some(family), holes: Holes::Structured, ..small() });
+            // The same world, labels and noise; only readings lost.
+            assert_eq!(speckle.clean_depth, structured.clean_depth);
+            assert_eq!((&speckle.ir, &speckle.labels), (&structured.ir, &structured.labels));
+            for (a, b) in speckle.depth.units.iter().zip(&structured.depth.units) {
+                assert!(*b == *a || *b == 0, "{family}: {a} became {b}");
+            }
+            let missing = |s: &SynthScene| s.depth.units.iter().filter(|&&u| u == 0).count();
+            more += missing(&structured) - missing(&speckle);
+        }
+        assert!(more > 0);
+        // The classic family keeps its own sensor model.
+        let classic = |holes| render(6, &SynthParams { holes, ..small() });
+        assert_eq!(classic(Holes::Speckle), classic(Holes::Structured));
     }
 
     #[test]

@@ -131,6 +131,124 @@ impl Stereo {
     }
 }
 
+/// How a world's missing readings are laid out besides the occlusion band (`grasplab synth --holes`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Holes {
+    /// Pixel-independent dropouts (dark and steep surfaces, speckle) and a few small blobs: the
+    /// scenes the shipped models were trained on.
+    Speckle,
+    /// Those, and holes with the spatial structure real stereo sensors show: dark surfaces
+    /// dropping out in coherent patches rather than pixel by pixel, bands of 1–2 px lost along
+    /// depth edges (on the near side, the far side or both), and more and larger blobs.
+    #[default]
+    Structured,
+}
+
+impl Holes {
+    /// Every choice, by its `--holes` name.
+    pub const ALL: [(&'static str, Holes); 2] = [("speckle", Holes::Speckle), ("structured", Holes::Structured)];
+}
+
+/// Depth steps (metres) beyond which a pixel lies on an edge for [`structured_holes`].
+const EDGE_STEP: f64 = 0.006;
+
+/// An elliptic hole: its centre, and its two radii and turn (pixels, radians).
+type Blob = ((f64, f64), (f64, f64, f64));
+
+/// [`Holes::Structured`]'s missing readings for one scene, drawn by [`StructuredHoles::sample`].
+#[derive(Debug, Clone)]
+pub(super) struct StructuredHoles {
+    /// Seed of the value noise that shapes the dark surfaces' patches.
+    dark_seed: u64,
+    /// Size of those patches, pixels.
+    dark_scale: f64,
+    /// Share of a black surface lost (less as the albedo nears [`DARK`]).
+    dark_rate: f64,
+    /// Share of edge pixels lost, in runs along the edge (0: none).
+    edge_drop: f64,
+    /// Width of the band lost along an edge, pixels.
+    band: usize,
+    /// Whether the nearer side of a depth edge loses its band.
+    near_side: bool,
+    /// Whether the farther side does.
+    far_side: bool,
+    /// Seed of the value noise that makes the edge runs.
+    edge_seed: u64,
+    /// Elliptic blobs.
+    blobs: Vec<Blob>,
+}
+
+impl StructuredHoles {
+    /// Parameters for a `w`×`h` scene, from a stream of their own, so that the rest of the
+    /// scene stays what [`Holes::Speckle`] renders.
+    pub(super) fn sample(rng: &mut Xoshiro256, w: usize, h: usize) -> Self {
+        let dark_seed = rng.next_u64();
+        let dark_scale = rng.range(2.0, 25.0);
+        let dark_rate = rng.range(0.0, 0.9);
+        let edge_drop = if rng.chance(0.75) { rng.range(0.3, 1.0) } else { 0.0 };
+        let band = rng.int(1, 2);
+        let (near_side, far_side) = match rng.int(0, 2) {
+            0 => (true, false),
+            1 => (false, true),
+            _ => (true, true),
+        };
+        let edge_seed = rng.next_u64();
+        let blobs = (0..rng.int(0, 12))
+            .map(|_| {
+                let centre = (rng.range(0.0, w as f64), rng.range(0.0, h as f64));
+                (centre, (rng.range(2.0, 14.0), rng.range(1.0, 8.0), rng.range(0.0, PI)))
+            })
+            .collect();
+        Self { dark_seed, dark_scale, dark_rate, edge_drop, band, near_side, far_side, edge_seed, blobs }
+    }
+
+    /// Clears (sets to 0, no reading) the pixels of `units` these holes cover, from the
+    /// noise-free raster and each pixel's IR albedo.
+    pub(super) fn apply(&self, r: &Raster, albedo: &[f64], units: &mut [u16]) {
+        let (w, h) = (r.w, r.h);
+        let z = &r.z;
+        let lost: Vec<bool> = (0..w * h)
+            .into_par_iter()
+            .map(|i| {
+                let (x, y) = ((i % w) as f64, (i / w) as f64);
+                let darkness = (1.0 - albedo[i] / DARK).clamp(0.0, 1.0);
+                let patch = value_noise(self.dark_seed, x / self.dark_scale, y / self.dark_scale);
+                if darkness > 0.0 && patch < self.dark_rate * darkness {
+                    return true;
+                }
+                self.edge_drop > 0.0
+                    && self.on_edge(z, w, h, i)
+                    && value_noise(self.edge_seed, x / 3.0, y / 3.0) < self.edge_drop
+            })
+            .collect();
+        for (u, l) in units.iter_mut().zip(lost) {
+            if l {
+                *u = 0;
+            }
+        }
+        for &(centre, shape) in &self.blobs {
+            let reach = shape.0.max(shape.1).ceil() as i64 + 1;
+            clear_ellipse(units, w, centre, shape, reach, |_, _, d| d < 1.0);
+        }
+    }
+
+    /// Whether pixel `i` lies within the band of a depth step of more than [`EDGE_STEP`], on a
+    /// side that loses it.
+    fn on_edge(&self, z: &[f64], w: usize, h: usize, i: usize) -> bool {
+        let (x, y) = ((i % w) as i64, (i / w) as i64);
+        (1..=self.band as i64).any(|k| {
+            [(k, 0), (-k, 0), (0, k), (0, -k)].into_iter().any(|(dx, dy)| {
+                let (xo, yo) = (x + dx, y + dy);
+                if xo < 0 || yo < 0 || xo >= w as i64 || yo >= h as i64 {
+                    return false;
+                }
+                let step = z[yo as usize * w + xo as usize] - z[i];
+                (self.near_side && step > EDGE_STEP) || (self.far_side && -step > EDGE_STEP)
+            })
+        })
+    }
+}
+
 /// The occlusion band: pixel `x` sees a surface at depth `z` that the second imager, `side`·B
 /// along x, cannot see because a nearer surface at `z_o` lies within `fx·B·(1/z_o − 1/z)`
 /// pixels of it on the imager's side.
@@ -219,5 +337,71 @@ mod tests {
         // Readings are quantised to the unit and near the truth (σ ≈ 0.16 mm at 0.7 m).
         let i = 10 * r.w + 80;
         assert!(units[i] == 0 || (units[i] as f64 * 0.0001 - 0.7).abs() < 0.002);
+    }
+
+    /// Structured holes with nothing but the edge band (or nothing but the dark patches).
+    fn holes(edge: Option<(bool, bool)>, dark_rate: f64) -> StructuredHoles {
+        let (near_side, far_side) = edge.unwrap_or((false, false));
+        StructuredHoles {
+            dark_seed: 3,
+            dark_scale: 6.0,
+            dark_rate,
+            edge_drop: if edge.is_some() { 1.0 } else { 0.0 },
+            band: 1,
+            near_side,
+            far_side,
+            edge_seed: 4,
+            blobs: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn structured_holes_lose_the_chosen_side_of_depth_edges() {
+        let (r, _) = block_on_floor();
+        let bright = vec![0.8; r.w * r.h];
+        let lost = |h: &StructuredHoles| {
+            let mut units = vec![1u16; r.w * r.h];
+            h.apply(&r, &bright, &mut units);
+            units.iter().map(|&u| u == 0).collect::<Vec<_>>()
+        };
+        let inside = |x: usize, y: usize| (40..60).contains(&x) && (20..40).contains(&y);
+        // The block's own border pixels (the near side), the floor's ring around it (the far
+        // side), both, and with no edge drop nothing at all.
+        let border = |x: usize, y: usize| inside(x, y) && (!(41..59).contains(&x) || !(21..39).contains(&y));
+        let ring = |x: usize, y: usize| {
+            !inside(x, y)
+                && ((39..61).contains(&x) && (20..40).contains(&y) || (40..60).contains(&x) && (19..41).contains(&y))
+        };
+        for (edge, expect) in [
+            (Some((true, false)), &border as &dyn Fn(usize, usize) -> bool),
+            (Some((false, true)), &ring),
+            (None, &|_, _| false),
+        ] {
+            for (i, l) in lost(&holes(edge, 0.0)).into_iter().enumerate() {
+                let (x, y) = (i % r.w, i / r.w);
+                assert_eq!(l, expect(x, y), "{edge:?}: ({x}, {y})");
+            }
+        }
+        let both = lost(&holes(Some((true, true)), 0.0));
+        assert!(both.iter().enumerate().all(|(i, &l)| l == (border(i % r.w, i / r.w) || ring(i % r.w, i / r.w))));
+    }
+
+    #[test]
+    fn structured_holes_take_coherent_patches_of_dark_surfaces_only() {
+        let (r, _) = block_on_floor();
+        // The left half is black, the right half white.
+        let albedo: Vec<f64> = (0..r.w * r.h).map(|i| if i % r.w < 50 { 0.0 } else { 0.8 }).collect();
+        let mut units = vec![1u16; r.w * r.h];
+        holes(None, 0.6).apply(&r, &albedo, &mut units);
+        let gone = |i: usize| units[i] == 0;
+        let dark: Vec<usize> = (0..units.len()).filter(|&i| i % r.w < 50).collect();
+        let lost = dark.iter().filter(|&&i| gone(i)).count();
+        assert!((0..units.len()).filter(|&i| i % r.w >= 50).all(|i| !gone(i)), "white is never lost");
+        assert!(lost > dark.len() / 5 && lost < dark.len() * 9 / 10, "lost {lost} of {}", dark.len());
+        // In patches, not pixel by pixel: a lost pixel's right neighbour is mostly lost too,
+        // where independent dropouts at the same rate would give about the rate itself.
+        let pairs: Vec<usize> = dark.iter().copied().filter(|&i| i % r.w < 49 && gone(i)).collect();
+        let together = pairs.iter().filter(|&&i| gone(i + 1)).count();
+        assert!(together * 10 > pairs.len() * 8, "{together} of {} neighbours lost", pairs.len());
     }
 }
