@@ -77,7 +77,7 @@ def second_imager_sees(clean, second, fx):
 
 def scene(seed, family=None, width=None, height=None):
     """Drop, settle and render one scene: the dict `foreign.write` takes (sensor and noise-free depth in metres,
-    IR, fx, depth unit, family, seed), and which pixels show a dark object."""
+    IR, fx, depth unit, family, seed), which pixels show a dark object, and why readings were lost."""
     rng = np.random.default_rng(seed)
     family = family or FAMILIES[rng.integers(len(FAMILIES))]
     width, height = width or int(rng.choice([640, 848])), height or 480
@@ -136,19 +136,24 @@ def scene(seed, family=None, width=None, height=None):
     # Steep faces (from the clean depth's slope) and dark objects (in blobs) return nothing.
     gy, gx = np.gradient(clean)
     slope = np.hypot(gx, gy) * fx / np.maximum(clean, 1e-6)
-    depth[slope > np.tan(np.radians(75))] = 0.0
+    steep = slope > np.tan(np.radians(75))
+    depth[steep] = 0.0
     coarse = Image.fromarray((rng.random((height // 12 + 2, width // 12 + 2)) * 255).astype(np.uint8))
     blob = np.asarray(coarse.resize((width, height), Image.BILINEAR), dtype=np.float64) / 255
     dark = np.isin(seg & ((1 << 24) - 1), dark_ids)
-    depth[dark & (blob < 0.6)] = 0.0
-    depth[rng.random((height, width)) < 0.002] = 0.0
+    dropout = dark & (blob < 0.6)
+    depth[dropout] = 0.0
+    speckle = rng.random((height, width)) < 0.002
+    depth[speckle] = 0.0
 
     ir = grey_img * rng.uniform(0.7, 1.0)
     if rng.random() < 0.5:  # projector dots
         ir = ir * (0.8 + 0.6 * (rng.random((height, width)) < 0.05))
     ir = np.clip(ir + rng.normal(0, 2.0, ir.shape), 0, 255).astype(np.uint8)
     return {"depth": depth, "clean": clean, "ir": ir, "fx": fx, "unit": unit, "family": family,
-            "seed": int(seed), "dark": dark}
+            "seed": int(seed), "dark": dark,
+            # Why a pixel has no reading (a pixel may have several reasons).
+            "lost": {"shadow": ~seen, "steep": steep, "dark": dropout, "speckle": speckle}}
 
 
 def main():
