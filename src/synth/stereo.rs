@@ -149,7 +149,7 @@ impl Holes {
     pub const ALL: [(&'static str, Holes); 2] = [("speckle", Holes::Speckle), ("structured", Holes::Structured)];
 }
 
-/// Depth steps (metres) beyond which a pixel lies on an edge for [`structured_holes`].
+/// Depth steps (metres) beyond which a pixel lies on an edge for [`StructuredHoles`].
 const EDGE_STEP: f64 = 0.006;
 
 /// An elliptic hole: its centre, and its two radii and turn (pixels, radians).

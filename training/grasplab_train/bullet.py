@@ -17,16 +17,12 @@ Families: `b-random` (the random meshes), `b-blocks` (jenga, lego, domino), `b-h
 Deterministic per seed (Bullet in DIRECT mode with deterministic pair ordering).
 """
 
-import argparse
-import json
-from pathlib import Path
-
 import numpy as np
 import pybullet as pb
 import pybullet_data
 from PIL import Image
 
-from .foreign import contact_sheet, write
+from .foreign import scene_arguments, write_scenes
 
 FAMILIES = ("b-random", "b-blocks", "b-heap")
 BASELINE = 0.05  # metres between the two imagers
@@ -35,6 +31,7 @@ NEAR, FAR = 0.1, 3.0  # the z-buffer's clipping planes (metres)
 # pybullet_data's other small objects: (path, scale range). Jenga's block is 1.5 × 2.5 × 7.5 cm at scale 1.
 BLOCKS = (("jenga/jenga.urdf", (0.7, 1.1)), ("lego/lego.urdf", (1.0, 2.0)), ("domino/domino.urdf", (0.8, 1.4)))
 DUCK = ("duck_vhacd.urdf", (0.4, 0.7))
+GENERATOR = "pybullet TinyRenderer, pybullet_data objects (training/grasplab_train/bullet.py)"
 
 
 def _object(rng, family):
@@ -158,29 +155,8 @@ def scene(seed, family=None, width=None, height=None):
 
 def main():
     """The command line (module docs)."""
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--scenes", type=int, default=8)
-    ap.add_argument("--seed", type=int, default=9700)
-    ap.add_argument("--family", choices=FAMILIES, help="one family (default: each scene draws one)")
-    ap.add_argument("--contact-sheet", type=Path, help="also write the scenes' depth and IR side by side here")
-    args = ap.parse_args()
-    args.out.mkdir(parents=True, exist_ok=True)
-    shown = []
-    for i in range(args.scenes):
-        family_index = FAMILIES.index(args.family) + 1 if args.family else 0
-        s = scene(int(np.random.SeedSequence([args.seed, i, family_index]).generate_state(1)[0]), args.family)
-        name = f"bullet-{args.seed}-{i:03d}"
-        write(s, args.out, name)
-        meta = json.loads((args.out / f"{name}.json").read_text())
-        meta["generator"] = "pybullet TinyRenderer, pybullet_data objects (training/grasplab_train/bullet.py)"
-        (args.out / f"{name}.json").write_text(json.dumps(meta, indent=1))
-        if args.contact_sheet:
-            shown.append(s)
-        print(f"{name} ({s['family']}, fx {s['fx']:.0f}, unit {s['unit']}, {s['depth'].shape[1]}x{s['depth'].shape[0]}, "
-              f"{100 * (s['depth'] == 0).mean():.0f}% no reading)", flush=True)
-    if args.contact_sheet:
-        contact_sheet(shown, args.contact_sheet)
+    args = scene_arguments(__doc__.split("\n")[0], FAMILIES, 9700).parse_args()
+    write_scenes(args, FAMILIES, "bullet", GENERATOR, scene)
 
 
 if __name__ == "__main__":

@@ -38,26 +38,30 @@ class Split:
     def __init__(self, root: Path | list[Path], name: str, channels: str):
         dirs = [r / name for r in _roots(root)]
         self.patches = torch.from_numpy(_patches(dirs, CHANNELS[channels]))
-        self.poses = torch.from_numpy(np.concatenate([np.load(d / "poses.npy") for d in dirs]))
-        self.patch_class = np.concatenate([np.load(d / "patch_class.npy") for d in dirs])
-        pose_patch, offset = [], 0
+        poses, pose_patch, success, robustness, kind, patch_class = [], [], [], [], [], []
         for d in dirs:
-            own = np.load(d / "pose_patch.npy")
-            pose_patch.append(own + own.dtype.type(offset))
-            offset += len(np.load(d / "patch_class.npy"))
+            own_success = np.load(d / "pose_success.npy")
+            own_patch = np.load(d / "pose_patch.npy")
+            # Poses point at patches: offset by the patches of the exports before this one.
+            pose_patch.append(own_patch + own_patch.dtype.type(sum(len(c) for c in patch_class)))
+            patch_class.append(np.load(d / "patch_class.npy"))
+            poses.append(np.load(d / "poses.npy"))
+            success.append(own_success)
+            # Exact robustness per pose (exports before pose_robustness.npy: the class itself).
+            robust_path = d / "pose_robustness.npy"
+            robustness.append(np.load(robust_path) if robust_path.exists() else own_success.astype(np.float32))
+            # How each pose was drawn (exports before pose_kind.npy: all "label grid"); 3 = a hard negative
+            # beside a SPEC §3 positive (within 6 px, 30°).
+            kind_path = d / "pose_kind.npy"
+            kind.append(np.load(kind_path) if kind_path.exists() else np.zeros(len(own_success), dtype=np.uint8))
+        self.poses = torch.from_numpy(np.concatenate(poses))
         self.pose_patch = torch.from_numpy(np.concatenate(pose_patch))
-        self.success = torch.from_numpy(np.concatenate([np.load(d / "pose_success.npy") for d in dirs]).astype(np.int64))
-        # Exact robustness per pose (exports before pose_robustness.npy: the class itself).
-        self.robustness = torch.from_numpy(np.concatenate([
-            np.load(d / "pose_robustness.npy") if (d / "pose_robustness.npy").exists()
-            else np.load(d / "pose_success.npy").astype(np.float32) for d in dirs]).astype(np.float32))
+        self.success = torch.from_numpy(np.concatenate(success).astype(np.int64))
+        self.patch_class = np.concatenate(patch_class)
+        self.robustness = torch.from_numpy(np.concatenate(robustness).astype(np.float32))
         self.positive = torch.nonzero(self.success == 1).flatten()
         self.negative = torch.nonzero(self.success == 0).flatten()
-        # How each pose was drawn (exports before pose_kind.npy: all "label grid"); 3 = a hard negative
-        # beside a SPEC §3 positive (within 6 px, 30°).
-        self.kind = torch.from_numpy(np.concatenate([
-            np.load(d / "pose_kind.npy") if (d / "pose_kind.npy").exists()
-            else np.zeros(len(np.load(d / "pose_success.npy")), dtype=np.uint8) for d in dirs]).astype(np.int64))
+        self.kind = torch.from_numpy(np.concatenate(kind).astype(np.int64))
         self.hard = torch.nonzero((self.success == 0) & (self.kind == HARD)).flatten()
         # Poses of centred patches, by class, for batches that mix them in at a chosen share.
         centred = torch.from_numpy(self.patch_class == CENTRED)[self.pose_patch]

@@ -406,15 +406,18 @@ def _fatten(depth, rng):
     return out
 
 
-def write(s, out: Path, name: str):
-    """The files `grasplab import` reads: depth, noise-free depth, IR and the scene's JSON."""
+GENERATOR = "grasplab foreign renderer (training/grasplab_train/foreign.py)"
+
+
+def write(s, out: Path, name: str, generator: str = GENERATOR):
+    """The files `grasplab import` reads: depth, noise-free depth, IR and the scene's JSON (naming the
+    `generator`)."""
     unit = s["unit"]
     for key, suffix in (("depth", "depth"), ("clean", "depth-clean")):
         units = np.clip(np.round(s[key] / unit), 0, 65535).astype(np.uint16)
         Image.fromarray(units).save(out / f"{name}.{suffix}.png")
     Image.fromarray(s["ir"]).save(out / f"{name}.ir.png")
-    meta = {"depth_scale": unit, "fx": s["fx"], "family": s["family"], "seed": s["seed"],
-            "generator": "grasplab foreign renderer (training/grasplab_train/foreign.py)"}
+    meta = {"depth_scale": unit, "fx": s["fx"], "family": s["family"], "seed": s["seed"], "generator": generator}
     (out / f"{name}.json").write_text(json.dumps(meta, indent=1))
 
 
@@ -432,31 +435,43 @@ def contact_sheet(scenes, path: Path, tile=(320, 240)):
     sheet.save(path)
 
 
-def main():
-    """The command line (module docs)."""
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def scene_arguments(description, families, default_seed) -> argparse.ArgumentParser:
+    """The flags every scene generator here takes: where, how many, which seed and family, a contact sheet."""
+    ap = argparse.ArgumentParser(description=description)
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--scenes", type=int, default=8)
-    ap.add_argument("--seed", type=int, default=9000)
-    ap.add_argument("--family", choices=FAMILIES, help="one family (default: each scene draws one)")
-    ap.add_argument("--scale", type=float, default=1.0,
-                    help="the same scenes at this many times the resolution and fx (e.g. 2: 1280×960)")
+    ap.add_argument("--seed", type=int, default=default_seed)
+    ap.add_argument("--family", choices=families, help="one family (default: each scene draws one)")
     ap.add_argument("--contact-sheet", type=Path, help="also write the scenes' depth and IR side by side here")
-    args = ap.parse_args()
+    return ap
+
+
+def write_scenes(args, families, prefix: str, generator: str, render):
+    """Renders `args.scenes` scenes with `render(seed, family)` into `args.out` as PREFIX-SEED-NNN, printing a
+    line for each, and the contact sheet if asked for."""
     args.out.mkdir(parents=True, exist_ok=True)
     shown = []
     for i in range(args.scenes):
         # One stream per (seed, scene, family): one family's scenes get other cameras than another's.
-        family_index = FAMILIES.index(args.family) + 1 if args.family else 0
-        s = scene(int(np.random.SeedSequence([args.seed, i, family_index]).generate_state(1)[0]), args.family,
-                  scale=args.scale)
-        write(s, args.out, f"foreign-{args.seed}-{i:03d}")
+        family_index = families.index(args.family) + 1 if args.family else 0
+        s = render(int(np.random.SeedSequence([args.seed, i, family_index]).generate_state(1)[0]), args.family)
+        name = f"{prefix}-{args.seed}-{i:03d}"
+        write(s, args.out, name, generator)
         if args.contact_sheet:
             shown.append(s)
-        print(f"foreign-{args.seed}-{i:03d} ({s['family']}, fx {s['fx']:.0f}, unit {s['unit']}, "
-              f"{s['depth'].shape[1]}x{s['depth'].shape[0]}, {100 * (s['depth'] == 0).mean():.0f}% no reading)")
+        print(f"{name} ({s['family']}, fx {s['fx']:.0f}, unit {s['unit']}, {s['depth'].shape[1]}x{s['depth'].shape[0]}, "
+              f"{100 * (s['depth'] == 0).mean():.0f}% no reading)", flush=True)
     if args.contact_sheet:
         contact_sheet(shown, args.contact_sheet)
+
+
+def main():
+    """The command line (module docs)."""
+    ap = scene_arguments(__doc__.split("\n")[0], FAMILIES, 9000)
+    ap.add_argument("--scale", type=float, default=1.0,
+                    help="the same scenes at this many times the resolution and fx (e.g. 2: 1280×960)")
+    args = ap.parse_args()
+    write_scenes(args, FAMILIES, "foreign", GENERATOR, lambda seed, family: scene(seed, family, scale=args.scale))
 
 
 if __name__ == "__main__":
