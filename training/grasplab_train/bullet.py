@@ -11,7 +11,10 @@ disparity noise and quantisation, dark objects dropping out, steep faces, speckl
 TinyRenderer's shaded grey image, with and without projector dots. It writes the layout `grasplab import`
 reads, without labels (SPEC §9's measures need only the noise-free depth):
 
-    python -m grasplab_train.bullet --out DIR --scenes 8 --seed 9700 [--family NAME]
+    python -m grasplab_train.bullet --out DIR --scenes 8 --seed 9700 [--family NAME] [--sensor matched]
+
+`--sensor matched` keeps the scenes (objects, tray, camera) and finds the depth another way: by block matching
+the two IR images an active stereo camera would see (`matching.py`), with no rule for where readings go.
 
 Families: `b-random` (the random meshes), `b-blocks` (jenga, lego, domino), `b-heap` (both, and the duck).
 Deterministic per seed (Bullet in DIRECT mode with deterministic pair ordering).
@@ -22,6 +25,7 @@ import pybullet as pb
 import pybullet_data
 from PIL import Image
 
+from . import matching
 from .foreign import scene_arguments, write_scenes
 
 FAMILIES = ("b-random", "b-blocks", "b-heap")
@@ -72,9 +76,10 @@ def second_imager_sees(clean, second, fx):
     return seen
 
 
-def scene(seed, family=None, width=None, height=None):
+def scene(seed, family=None, width=None, height=None, sensor="rules"):
     """Drop, settle and render one scene: the dict `foreign.write` takes (sensor and noise-free depth in metres,
-    IR, fx, depth unit, family, seed), which pixels show a dark object, and why readings were lost."""
+    IR, fx, depth unit, family, seed), which pixels show a dark object, and why readings were lost. `sensor`:
+    `rules` (the losses written down, below) or `matched` (depth found by matching an IR pair, `matching.py`)."""
     rng = np.random.default_rng(seed)
     family = family or FAMILIES[rng.integers(len(FAMILIES))]
     width, height = width or int(rng.choice([640, 848])), height or 480
@@ -119,11 +124,16 @@ def scene(seed, family=None, width=None, height=None):
         right = np.cross(forward, up)  # image +x
         light = np.array([rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(1.5, 3)])
         clean, grey_img, seg = _render(client, eye, forward, up, width, height, fx, light)
-        second, _, _ = _render(client, eye + BASELINE * right, forward, up, width, height, fx, light)
+        second, grey_second, _ = _render(client, eye + BASELINE * right, forward, up, width, height, fx, light)
         dark_ids = [b for b, g in bodies if g < 0.2]
     finally:
         pb.disconnect(client)
 
+    dark = np.isin(seg & ((1 << 24) - 1), dark_ids)
+    if sensor == "matched":
+        depth, ir, lost = matching.sensor_depth(rng, clean, second, grey_img, grey_second, fx, BASELINE)
+        return {"depth": depth, "clean": clean, "ir": ir, "fx": fx, "unit": unit, "family": family,
+                "seed": int(seed), "dark": dark, "lost": lost}
     seen = second_imager_sees(clean, second, fx)
 
     # Disparity noise and sub-pixel quantisation (so depth noise grows with z²), then the depth unit.
@@ -137,7 +147,6 @@ def scene(seed, family=None, width=None, height=None):
     depth[steep] = 0.0
     coarse = Image.fromarray((rng.random((height // 12 + 2, width // 12 + 2)) * 255).astype(np.uint8))
     blob = np.asarray(coarse.resize((width, height), Image.BILINEAR), dtype=np.float64) / 255
-    dark = np.isin(seg & ((1 << 24) - 1), dark_ids)
     dropout = dark & (blob < 0.6)
     depth[dropout] = 0.0
     speckle = rng.random((height, width)) < 0.002
@@ -155,8 +164,12 @@ def scene(seed, family=None, width=None, height=None):
 
 def main():
     """The command line (module docs)."""
-    args = scene_arguments(__doc__.split("\n")[0], FAMILIES, 9700).parse_args()
-    write_scenes(args, FAMILIES, "bullet", GENERATOR, scene)
+    ap = scene_arguments(__doc__.split("\n")[0], FAMILIES, 9700)
+    ap.add_argument("--sensor", choices=("rules", "matched"), default="rules",
+                    help="rules: readings lost where written down; matched: depth found by block matching")
+    args = ap.parse_args()
+    generator = GENERATOR + (", depth by block matching (matching.py)" if args.sensor == "matched" else "")
+    write_scenes(args, FAMILIES, "bullet", generator, lambda seed, family: scene(seed, family, sensor=args.sensor))
 
 
 if __name__ == "__main__":

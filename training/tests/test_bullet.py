@@ -5,12 +5,12 @@ import numpy as np
 import pybullet as pb
 import pybullet_data
 
-from grasplab_train import bullet
+from grasplab_train import bullet, matching
 
 
-def render_box(height=0.5, size=161, fx=300.0, half=0.02, top=0.03):
+def render_box(height=0.5, size=161, fx=300.0, half=0.02, top=0.03, greys=False):
     """A box on pybullet's plane under a camera `height` above, looking straight down (image +x = world +x):
-    the first imager's depth and the second imager's, from BASELINE to its right."""
+    the first imager's depth and the second imager's, from BASELINE to its right (and their grey images)."""
     client = pb.connect(pb.DIRECT)
     try:
         pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=client)
@@ -21,12 +21,12 @@ def render_box(height=0.5, size=161, fx=300.0, half=0.02, top=0.03):
                            [0, 0, top / 2], physicsClientId=client)
         eye, forward, up = np.array([0, 0, height]), np.array([0.0, 0, -1]), np.array([0.0, 1, 0])
         light = np.array([0.0, 0, 1])
-        first, _, _ = bullet._render(client, eye, forward, up, size, size, fx, light)
-        second, _, _ = bullet._render(client, eye + np.array([bullet.BASELINE, 0, 0]), forward, up, size, size, fx,
-                                      light)
+        first, grey_first, _ = bullet._render(client, eye, forward, up, size, size, fx, light)
+        second, grey_second, _ = bullet._render(client, eye + np.array([bullet.BASELINE, 0, 0]), forward, up, size,
+                                                size, fx, light)
     finally:
         pb.disconnect(client)
-    return first, second
+    return (first, second, grey_first, grey_second) if greys else (first, second)
 
 
 def test_the_z_buffer_reads_as_metric_depth():
@@ -77,3 +77,39 @@ def test_scenes_are_deterministic_and_dark_objects_drop_out_more():
             lost_dark.append(gone[s["dark"]].mean())
         lost_bright.append(gone[~s["dark"]].mean())
     assert lost_dark and np.mean(lost_dark) > 2 * np.mean(lost_bright)
+
+
+def test_matching_finds_a_known_shift_and_nothing_where_the_second_image_has_no_window():
+    rng = np.random.default_rng(1)
+    left = rng.uniform(0, 255, (60, 120))
+    right = np.zeros_like(left)
+    right[:, :-12] = left[:, 12:]  # the first image's pixel u is the second's u − 12
+    right += rng.normal(0, 1.0, right.shape)
+    disp, lost = matching.match(left, right, 4, 20, radius=3)
+    assert np.all(disp[:, :12] == 0)  # no window in the second image to match them with
+    inner = disp[3:-3, 18:-3]
+    assert (inner > 0).mean() > 0.98
+    assert np.all(np.abs(inner[inner > 0] - 12.0) <= 2 / matching.SUBPIXEL) and np.median(inner) == 12.0
+    assert lost["lr"][3:-3, 18:-3].mean() < 0.02
+
+
+def test_the_matched_sensor_reads_the_box_loses_its_shadow_and_dark_surfaces():
+    first, second, grey_first, grey_second = render_box(size=241, fx=450.0, greys=True)
+    depth, ir, _ = matching.sensor_depth(np.random.default_rng(3), first, second, grey_first, grey_second, 450.0,
+                                         bullet.BASELINE)
+    assert ir.dtype == np.uint8 and ir.shape == first.shape
+    read = depth > 0
+    # Where it reads, it reads the surface: the box's top and the plane, within a percent.
+    assert np.median(np.abs(depth[read] - first[read]) / first[read]) < 0.01
+    shadow = ~bullet.second_imager_sees(first, second, 450.0)
+    band = int(450.0 * bullet.BASELINE / 0.5) + 8
+    shadow[:, :band] = False
+    # (a window's worth of the narrow shadow beside the seen floor still matches, fattening the floor)
+    assert shadow.sum() > 50 and read[shadow].mean() < 0.4
+    seen = bullet.second_imager_sees(first, second, 450.0)
+    seen[:, :band] = False
+    assert read[seen].mean() > 0.85
+    # The same scene at about 1 % reflectance: the dots drown in the imagers' noise and far fewer pixels match.
+    dark, _, _ = matching.sensor_depth(np.random.default_rng(3), first, second, grey_first * 0.01,
+                                       grey_second * 0.01, 450.0, bullet.BASELINE)
+    assert (dark[seen] > 0).mean() < 0.5 * read[seen].mean()
