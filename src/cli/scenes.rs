@@ -10,7 +10,7 @@ use grasplab::demo::DEMO_SCENES;
 use grasplab::imaging::Limits;
 use grasplab::labels::LabelClass;
 use grasplab::progress::Progress;
-use grasplab::synth::{Family, Holes, SynthParams};
+use grasplab::synth::{Edges, Family, Holes, SynthParams};
 
 use super::args::{CameraArgs, DataArgs};
 use super::{CliError, Context};
@@ -82,6 +82,11 @@ pub struct SynthArgs {
     /// pixel, the scenes the shipped models were trained on).
     #[arg(long, default_value = "structured", value_parser = parse_holes)]
     holes: Holes,
+    /// How the randomised worlds' depth edges look: `window` (as a block matcher reports them:
+    /// the side with more texture in a 3–9 px window spreads over the other) or `sharp` (each
+    /// pixel its own surface, the scenes the shipped models were trained on).
+    #[arg(long, default_value = "window", value_parser = parse_edges)]
+    edges: Edges,
     /// Also write a contact sheet of the families (one scene each: IR | depth | RGB) to this PNG.
     #[arg(long)]
     contact_sheet: Option<PathBuf>,
@@ -110,6 +115,13 @@ fn parse_holes(s: &str) -> Result<Holes, String> {
     })
 }
 
+fn parse_edges(s: &str) -> Result<Edges, String> {
+    Edges::ALL.iter().find(|(name, _)| *name == s).map(|&(_, e)| e).ok_or_else(|| {
+        let names: Vec<_> = Edges::ALL.iter().map(|(n, _)| *n).collect();
+        format!("unknown edge model {s:?}: one of {}", names.join(", "))
+    })
+}
+
 impl TryFrom<&SynthArgs> for SynthParams {
     type Error = CliError;
 
@@ -123,7 +135,14 @@ impl TryFrom<&SynthArgs> for SynthParams {
                 SIDES.end()
             )));
         }
-        Ok(SynthParams { width: a.width, height: a.height, family: a.family, holes: a.holes, ..Default::default() })
+        Ok(SynthParams {
+            width: a.width,
+            height: a.height,
+            family: a.family,
+            holes: a.holes,
+            edges: a.edges,
+            ..Default::default()
+        })
     }
 }
 

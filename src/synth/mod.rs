@@ -107,7 +107,7 @@ use raster::{edge_map, raycast, to_units};
 use sensor::sensor_depth;
 use shading::{ambient_occlusion, render_ir, render_rgb};
 pub use sheet::contact_sheet;
-pub use stereo::Holes;
+pub use stereo::{Edges, Holes};
 pub use world::Family;
 use world::sample_world;
 
@@ -137,6 +137,9 @@ pub struct SynthParams {
     /// How the randomised worlds' missing readings are laid out (default
     /// [`Holes::Structured`]; the classic family keeps its own sensor model either way).
     pub holes: Holes,
+    /// How the randomised worlds' depth edges look (default [`Edges::Window`], a block
+    /// matcher's; the classic family keeps its own sensor model either way).
+    pub edges: Edges,
 }
 
 impl Default for SynthParams {
@@ -150,6 +153,7 @@ impl Default for SynthParams {
             parts: (8, 24),
             family: Some(Family::Classic),
             holes: Holes::default(),
+            edges: Edges::default(),
         }
     }
 }
@@ -238,6 +242,8 @@ fn render_world(seed: u64, params: &SynthParams, family: Family) -> SynthScene {
     let mut label_rng = root.fork();
     // Forked last, so that the streams above (and what they render) stay those of `Holes::Speckle`.
     let mut holes_rng = root.fork();
+    // And this after it, so that `Edges::Sharp` renders those scenes unchanged.
+    let mut edges_rng = root.fork();
 
     let world = sample_world(&mut layout_rng, params, family);
     let raster = raycast(&world.layout, &world.camera);
@@ -246,6 +252,9 @@ fn render_world(seed: u64, params: &SynthParams, family: Family) -> SynthScene {
     let clean_depth = DepthImage::new(w, h, raster.z.iter().map(|&z| to_units(z, scale)).collect(), scale);
     let albedo = albedo(&world.layout, &raster);
     let (mut units, shadow) = world.sensor.depth(&raster, &world.camera, &albedo, scale, &mut depth_rng);
+    if params.edges == Edges::Window {
+        stereo::WindowEdges::sample(&mut edges_rng).apply(&raster, &albedo, scale, &mut units);
+    }
     if params.holes == Holes::Structured {
         stereo::StructuredHoles::sample(&mut holes_rng, raster.w, raster.h).apply(&raster, &albedo, &mut units);
     }
@@ -488,6 +497,37 @@ mod tests {
         // The classic family keeps its own sensor model.
         let classic = |holes| render(6, &SynthParams { holes, ..small() });
         assert_eq!(classic(Holes::Speckle), classic(Holes::Structured));
+    }
+
+    #[test]
+    fn window_edges_move_readings_only_beside_depth_steps() {
+        let mut moved = 0;
+        for (seed, family) in [(3, Family::Links), (4, Family::Fins), (5, Family::Mixed)] {
+            let p = |edges| SynthParams { family: Some(family), edges, ..small() };
+            let (sharp, window) = (render(seed, &p(Edges::Sharp)), render(seed, &p(Edges::Window)));
+            assert_eq!(
+                (&sharp.clean_depth, &sharp.ir, &sharp.labels),
+                (&window.clean_depth, &window.ir, &window.labels)
+            );
+            let (w, h) = (sharp.depth.width as usize, sharp.depth.height as usize);
+            let clean = &sharp.clean_depth.units;
+            let step_within = |i: usize, r: usize| {
+                let (x, y) = (i % w, i / w);
+                let z = clean[i] as f64 * sharp.depth_scale;
+                (y.saturating_sub(r)..(y + r + 1).min(h)).any(|yo| {
+                    (x.saturating_sub(r)..(x + r + 1).min(w))
+                        .any(|xo| (clean[yo * w + xo] as f64 * sharp.depth_scale - z).abs() > 0.006)
+                })
+            };
+            for (i, (a, b)) in sharp.depth.units.iter().zip(&window.depth.units).enumerate() {
+                if a != b {
+                    assert!(*a != 0 && *b != 0, "{family}: holes stay holes");
+                    assert!(step_within(i, 4), "{family}: pixel {i} moved far from any depth step");
+                    moved += 1;
+                }
+            }
+        }
+        assert!(moved > 100, "{moved}");
     }
 
     #[test]

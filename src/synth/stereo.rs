@@ -249,6 +249,111 @@ impl StructuredHoles {
     }
 }
 
+/// How depth edges look in a world's sensor depth (`grasplab synth --edges`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Edges {
+    /// Each pixel reads its own surface (with the flying pixels above): the scenes rendered
+    /// before edges were modelled.
+    Sharp,
+    /// As a block matcher reports them: a pixel whose matching window straddles a depth step
+    /// reads the surface that gives the window most texture, so the brighter or larger side
+    /// spreads over the other by up to the window's radius ([`WindowEdges`]).
+    #[default]
+    Window,
+}
+
+impl Edges {
+    /// Every choice, by its `--edges` name.
+    pub const ALL: [(&'static str, Edges); 2] = [("sharp", Edges::Sharp), ("window", Edges::Window)];
+}
+
+/// At most this many surfaces are told apart in one matching window; further depths join the
+/// nearest.
+const WINDOW_SURFACES: usize = 4;
+
+/// [`Edges::Window`] for one scene, drawn by [`WindowEdges::sample`].
+#[derive(Debug, Clone, Copy)]
+pub(super) struct WindowEdges {
+    /// The matching window's radius, pixels ((2r+1)² windows; 0: sharp edges).
+    pub(super) radius: usize,
+    /// The least texture a surface gives, however dark (a share of a white surface's).
+    pub(super) floor: f64,
+    /// How much more the window's nearest surface counts: its texture times `1 + near_bonus`
+    /// (the intensity step at an occluding contour moves with the nearer surface, so matchers
+    /// fatten it).
+    pub(super) near_bonus: f64,
+}
+
+impl WindowEdges {
+    /// A matcher's window, drawn per scene: radius 1–4 px (0 in one scene in seven), the
+    /// nearer surface counting 1 to 7 times.
+    pub(super) fn sample(rng: &mut Xoshiro256) -> Self {
+        let radius = if rng.chance(1.0 / 7.0) { 0 } else { rng.int(1, 4) };
+        Self { radius, floor: rng.range(0.02, 0.15), near_bonus: rng.range(0.0, 6.0) }
+    }
+
+    /// Moves each reading of `units` (units of `scale`) whose window holds more than one surface
+    /// of the noise-free raster to the surface with the largest texture in it, the sum of its
+    /// pixels' IR albedos (the nearest surface's times `1 + near_bonus`): the depth of that
+    /// surface's pixel nearest to it, plus the reading's own noise. Surfaces are told apart by depth steps of more than [`EDGE_STEP`] plus 1 mm per
+    /// pixel of radius (a sloped face stays one surface). Holes stay holes.
+    pub(super) fn apply(&self, r: &Raster, albedo: &[f64], scale: f64, units: &mut [u16]) {
+        if self.radius == 0 {
+            return;
+        }
+        let (w, h, rad) = (r.w, r.h, self.radius as i64);
+        let tol = EDGE_STEP + 0.001 * self.radius as f64;
+        let moved: Vec<Option<u16>> = (0..w * h)
+            .into_par_iter()
+            .map(|i| {
+                if units[i] == 0 {
+                    return None;
+                }
+                let (x, y, zi) = ((i % w) as i64, (i / w) as i64, r.z[i]);
+                // (seed depth, texture, nearest pixel's distance² and depth); the own surface first.
+                let mut surfaces: Vec<(f64, f64, i64, f64)> = vec![(zi, 0.0, 0, zi)];
+                for yo in (y - rad).max(0)..=(y + rad).min(h as i64 - 1) {
+                    for xo in (x - rad).max(0)..=(x + rad).min(w as i64 - 1) {
+                        let j = yo as usize * w + xo as usize;
+                        let z = r.z[j];
+                        let found = surfaces.iter().position(|s| (z - s.0).abs() <= tol);
+                        let k = match found {
+                            Some(k) => k,
+                            None if surfaces.len() < WINDOW_SURFACES => {
+                                surfaces.push((z, 0.0, i64::MAX, z));
+                                surfaces.len() - 1
+                            }
+                            None => (0..surfaces.len())
+                                .min_by(|&a, &b| (z - surfaces[a].0).abs().total_cmp(&(z - surfaces[b].0).abs()))
+                                .unwrap_or(0),
+                        };
+                        let s = &mut surfaces[k];
+                        s.1 += albedo[j].max(self.floor);
+                        let d2 = (xo - x).pow(2) + (yo - y).pow(2);
+                        if d2 < s.2 {
+                            (s.2, s.3) = (d2, z);
+                        }
+                    }
+                }
+                if let Some(near) = (0..surfaces.len()).min_by(|&a, &b| surfaces[a].0.total_cmp(&surfaces[b].0)) {
+                    surfaces[near].1 *= 1.0 + self.near_bonus;
+                }
+                let best = (0..surfaces.len()).max_by(|&a, &b| surfaces[a].1.total_cmp(&surfaces[b].1)).unwrap_or(0);
+                if best == 0 || surfaces[best].1 <= surfaces[0].1 {
+                    return None;
+                }
+                let shift = to_units(surfaces[best].3, scale) as i64 - to_units(zi, scale) as i64;
+                Some((units[i] as i64 + shift).clamp(1, u16::MAX as i64) as u16)
+            })
+            .collect();
+        for (u, m) in units.iter_mut().zip(moved) {
+            if let Some(v) = m {
+                *u = v;
+            }
+        }
+    }
+}
+
 /// The occlusion band: pixel `x` sees a surface at depth `z` that the second imager, `side`·B
 /// along x, cannot see because a nearer surface at `z_o` lies within `fx·B·(1/z_o − 1/z)`
 /// pixels of it on the imager's side.
@@ -337,6 +442,70 @@ mod tests {
         // Readings are quantised to the unit and near the truth (σ ≈ 0.16 mm at 0.7 m).
         let i = 10 * r.w + 80;
         assert!(units[i] == 0 || (units[i] as f64 * 0.0001 - 0.7).abs() < 0.002);
+    }
+
+    #[test]
+    fn window_edges_spread_a_bright_or_nearer_block_over_the_floor_within_the_radius() {
+        let (r, _) = block_on_floor();
+        let scale = 0.0001;
+        let clean: Vec<u16> = r.z.iter().map(|&z| to_units(z, scale)).collect();
+        // Readings 2 units off the truth (their noise), and a hole beside the block's left side.
+        let noisy: Vec<u16> = clean.iter().map(|&u| u + 2).collect();
+        let hole = 30 * r.w + 39;
+        // Chessboard distance to the block (columns 40..60, rows 20..40).
+        let off = |i: usize| {
+            let (x, y) = (i % r.w, i / r.w);
+            let d = |v: usize, lo: usize, hi: usize| if v < lo { lo - v } else { v.saturating_sub(hi - 1) };
+            (d(x, 40, 60), d(y, 20, 40))
+        };
+        let white_block: Vec<f64> = r.z.iter().map(|&z| if z < 0.68 { 0.9 } else { 0.05 }).collect();
+        for radius in 1..=4 {
+            let mut units = noisy.clone();
+            units[hole] = 0;
+            WindowEdges { radius, floor: 0.02, near_bonus: 0.0 }.apply(&r, &white_block, scale, &mut units);
+            for (i, &u) in units.iter().enumerate() {
+                let (dx, dy) = off(i);
+                let block = clean[20 * r.w + 50] + 2;
+                if i == hole {
+                    assert_eq!(u, 0, "holes stay holes");
+                } else if dx.max(dy) == 0 || dx.max(dy) > radius {
+                    assert_eq!(u, noisy[i], "r {radius}: ({}, {}) keeps its reading", i % r.w, i / r.w);
+                } else if dy == 0 || dx == 0 {
+                    // Beside a straight side the block has more texture in the window than the floor.
+                    assert_eq!(u, block, "r {radius}: ({}, {}) reads the block, its noise kept", i % r.w, i / r.w);
+                }
+            }
+        }
+        // Equally bright, each pixel's own surface fills most of its window beside a straight side:
+        // only the block's corners round off.
+        let mut units = noisy.clone();
+        WindowEdges { radius: 3, floor: 0.02, near_bonus: 0.0 }.apply(&r, &vec![0.5; r.w * r.h], scale, &mut units);
+        let corners = [(40, 20), (59, 20), (40, 39), (59, 39)];
+        let moved: Vec<usize> = (0..units.len()).filter(|&i| units[i] != noisy[i]).collect();
+        assert!(!moved.is_empty());
+        for i in moved {
+            let (x, y) = ((i % r.w) as i64, (i / r.w) as i64);
+            assert!(corners.iter().any(|&(cx, cy)| (x - cx).abs().max((y - cy).abs()) <= 3), "({x}, {y}) moved");
+        }
+        // Equally bright with the nearer surface counting 4 times: the block spreads over the floor
+        // beside its sides where 4·(r − k + 1) block columns outweigh r + k floor columns (k ≤ 3 at
+        // r = 4), and the block itself keeps its depth.
+        let mut units = noisy.clone();
+        WindowEdges { radius: 4, floor: 0.02, near_bonus: 3.0 }.apply(&r, &vec![0.5; r.w * r.h], scale, &mut units);
+        for (i, &u) in units.iter().enumerate() {
+            let (dx, dy) = off(i);
+            let block = clean[20 * r.w + 50] + 2;
+            if dx.max(dy) == 0 || dx.max(dy) > 3 {
+                assert_eq!(u, noisy[i], "({}, {}) keeps its reading", i % r.w, i / r.w);
+            } else if (dy == 0 && (24..36).contains(&(i / r.w))) || (dx == 0 && (44..56).contains(&(i % r.w))) {
+                // (beside a side, the window's run along it all block)
+                assert_eq!(u, block, "({}, {}) reads the block", i % r.w, i / r.w);
+            }
+        }
+        // Radius 0 is a sharp sensor.
+        let mut units = noisy.clone();
+        WindowEdges { radius: 0, floor: 0.02, near_bonus: 3.0 }.apply(&r, &white_block, scale, &mut units);
+        assert!(units == noisy);
     }
 
     /// Structured holes with nothing but the edge band (or nothing but the dark patches).
