@@ -271,6 +271,18 @@ impl Edges {
 /// nearest.
 const WINDOW_SURFACES: usize = 4;
 
+/// One surface in a matching window, for [`WindowEdges::apply`].
+#[derive(Debug, Clone, Copy)]
+struct Surface {
+    /// The depth of its first pixel, which the others lie within a step of (metres).
+    depth: f64,
+    /// The texture it gives the window.
+    texture: f64,
+    /// Its pixel nearest to the window's centre: the squared distance and the depth.
+    nearest_d2: i64,
+    nearest_z: f64,
+}
+
 /// [`Edges::Window`] for one scene, drawn by [`WindowEdges::sample`].
 #[derive(Debug, Clone, Copy)]
 pub(super) struct WindowEdges {
@@ -310,39 +322,44 @@ impl WindowEdges {
                     return None;
                 }
                 let (x, y, zi) = ((i % w) as i64, (i / w) as i64, r.z[i]);
-                // (seed depth, texture, nearest pixel's distance² and depth); the own surface first.
-                let mut surfaces: Vec<(f64, f64, i64, f64)> = vec![(zi, 0.0, 0, zi)];
+                // The own surface first.
+                let own = Surface { depth: zi, texture: 0.0, nearest_d2: 0, nearest_z: zi };
+                let mut surfaces = [own; WINDOW_SURFACES];
+                let mut n = 1;
                 for yo in (y - rad).max(0)..=(y + rad).min(h as i64 - 1) {
                     for xo in (x - rad).max(0)..=(x + rad).min(w as i64 - 1) {
                         let j = yo as usize * w + xo as usize;
                         let z = r.z[j];
-                        let found = surfaces.iter().position(|s| (z - s.0).abs() <= tol);
-                        let k = match found {
+                        let k = match surfaces[..n].iter().position(|s| (z - s.depth).abs() <= tol) {
                             Some(k) => k,
-                            None if surfaces.len() < WINDOW_SURFACES => {
-                                surfaces.push((z, 0.0, i64::MAX, z));
-                                surfaces.len() - 1
+                            None if n < WINDOW_SURFACES => {
+                                surfaces[n] = Surface { depth: z, texture: 0.0, nearest_d2: i64::MAX, nearest_z: z };
+                                n += 1;
+                                n - 1
                             }
-                            None => (0..surfaces.len())
-                                .min_by(|&a, &b| (z - surfaces[a].0).abs().total_cmp(&(z - surfaces[b].0).abs()))
+                            None => (0..n)
+                                .min_by(|&a, &b| {
+                                    (z - surfaces[a].depth).abs().total_cmp(&(z - surfaces[b].depth).abs())
+                                })
                                 .unwrap_or(0),
                         };
                         let s = &mut surfaces[k];
-                        s.1 += albedo[j].max(self.floor);
+                        s.texture += albedo[j].max(self.floor);
                         let d2 = (xo - x).pow(2) + (yo - y).pow(2);
-                        if d2 < s.2 {
-                            (s.2, s.3) = (d2, z);
+                        if d2 < s.nearest_d2 {
+                            (s.nearest_d2, s.nearest_z) = (d2, z);
                         }
                     }
                 }
-                if let Some(near) = (0..surfaces.len()).min_by(|&a, &b| surfaces[a].0.total_cmp(&surfaces[b].0)) {
-                    surfaces[near].1 *= 1.0 + self.near_bonus;
+                let surfaces = &mut surfaces[..n];
+                if let Some(near) = (0..n).min_by(|&a, &b| surfaces[a].depth.total_cmp(&surfaces[b].depth)) {
+                    surfaces[near].texture *= 1.0 + self.near_bonus;
                 }
-                let best = (0..surfaces.len()).max_by(|&a, &b| surfaces[a].1.total_cmp(&surfaces[b].1)).unwrap_or(0);
-                if best == 0 || surfaces[best].1 <= surfaces[0].1 {
+                let best = (0..n).max_by(|&a, &b| surfaces[a].texture.total_cmp(&surfaces[b].texture)).unwrap_or(0);
+                if best == 0 || surfaces[best].texture <= surfaces[0].texture {
                     return None;
                 }
-                let shift = to_units(surfaces[best].3, scale) as i64 - to_units(zi, scale) as i64;
+                let shift = to_units(surfaces[best].nearest_z, scale) as i64 - to_units(zi, scale) as i64;
                 Some((units[i] as i64 + shift).clamp(1, u16::MAX as i64) as u16)
             })
             .collect();
