@@ -307,8 +307,9 @@ impl WindowEdges {
     /// Moves each reading of `units` (units of `scale`) whose window holds more than one surface
     /// of the noise-free raster to the surface with the largest texture in it, the sum of its
     /// pixels' IR albedos (the nearest surface's times `1 + near_bonus`): the depth of that
-    /// surface's pixel nearest to it, plus the reading's own noise. Surfaces are told apart by depth steps of more than [`EDGE_STEP`] plus 1 mm per
-    /// pixel of radius (a sloped face stays one surface). Holes stay holes.
+    /// surface's pixel nearest to it, plus the reading's own noise. Surfaces are told apart by
+    /// depth steps of more than [`EDGE_STEP`] plus 1 mm per pixel of radius (a sloped face stays
+    /// one surface). Holes stay holes.
     pub(super) fn apply(&self, r: &Raster, albedo: &[f64], scale: f64, units: &mut [u16]) {
         if self.radius == 0 {
             return;
