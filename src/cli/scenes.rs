@@ -108,18 +108,20 @@ fn parse_family(s: &str) -> Result<FamilyChoice, String> {
     })
 }
 
-fn parse_holes(s: &str) -> Result<Holes, String> {
-    Holes::ALL.iter().find(|(name, _)| *name == s).map(|&(_, h)| h).ok_or_else(|| {
-        let names: Vec<_> = Holes::ALL.iter().map(|(n, _)| *n).collect();
-        format!("unknown hole layout {s:?}: one of {}", names.join(", "))
+/// The choice named `s` among `all` (name, value), or an error naming `what` and the choices.
+fn parse_named<T: Copy>(all: &[(&str, T)], what: &str, s: &str) -> Result<T, String> {
+    all.iter().find(|(name, _)| *name == s).map(|&(_, v)| v).ok_or_else(|| {
+        let names: Vec<_> = all.iter().map(|(n, _)| *n).collect();
+        format!("unknown {what} {s:?}: one of {}", names.join(", "))
     })
 }
 
+fn parse_holes(s: &str) -> Result<Holes, String> {
+    parse_named(&Holes::ALL, "hole layout", s)
+}
+
 fn parse_edges(s: &str) -> Result<Edges, String> {
-    Edges::ALL.iter().find(|(name, _)| *name == s).map(|&(_, e)| e).ok_or_else(|| {
-        let names: Vec<_> = Edges::ALL.iter().map(|(n, _)| *n).collect();
-        format!("unknown edge model {s:?}: one of {}", names.join(", "))
-    })
+    parse_named(&Edges::ALL, "edge model", s)
 }
 
 impl TryFrom<&SynthArgs> for SynthParams {
