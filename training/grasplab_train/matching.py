@@ -105,12 +105,6 @@ def match(left, right, d_min, d_max, radius=3, texture=2.0, score=0.5, uniquenes
     best = cost.argmin(axis=2)
     rows, cols = np.mgrid[0:height, 0:width]
     c0 = cost[rows, cols, best]
-    # The second-best cost away from the winner's ±1 neighbourhood.
-    away = cost.copy()
-    for off in (-1, 0, 1):
-        k = np.clip(best + off, 0, len(disparities) - 1)
-        away[rows, cols, k] = 3.0
-    second = away.min(axis=2)
     inner = (best > 0) & (best < len(disparities) - 1)
     cm = cost[rows, cols, np.clip(best - 1, 0, None)].astype(np.float64)
     cp = cost[rows, cols, np.clip(best + 1, None, len(disparities) - 1)].astype(np.float64)
@@ -128,6 +122,11 @@ def match(left, right, d_min, d_max, radius=3, texture=2.0, score=0.5, uniquenes
         better = c < right_cost[:, : width - d]
         right_cost[:, : width - d] = np.where(better, c, right_cost[:, : width - d])
         right_best[:, : width - d] = np.where(better, k, right_best[:, : width - d])
+    # The second-best cost away from the winner's ±1 neighbourhood (the volume is not needed after this, so
+    # it is masked in place rather than copied).
+    for off in (-1, 0, 1):
+        cost[rows, cols, np.clip(best + off, 0, len(disparities) - 1)] = 3.0
+    second = cost.min(axis=2)
     partner = np.clip(cols - disparities[best], 0, width - 1)
     back = right_best[rows, partner]
     lost = {
