@@ -10,7 +10,7 @@ use grasplab::demo::DEMO_SCENES;
 use grasplab::imaging::Limits;
 use grasplab::labels::LabelClass;
 use grasplab::progress::Progress;
-use grasplab::synth::{Edges, Family, Holes, SynthParams};
+use grasplab::synth::{Edges, Family, Holes, Sensor, SynthParams};
 
 use super::args::{CameraArgs, DataArgs};
 use super::{CliError, Context};
@@ -87,6 +87,12 @@ pub struct SynthArgs {
     /// pixel its own surface, the scenes the shipped models were trained on).
     #[arg(long, default_value = "window", value_parser = parse_edges)]
     edges: Edges,
+    /// Which depth sensor the randomised worlds are seen through: `rules` (where a stereo
+    /// camera loses readings, written down; `--holes` and `--edges` shape it), `matched` (depth
+    /// found by census block matching of two rendered IR images, holes and edges wherever
+    /// matching fails) or `both` (one or the other per scene).
+    #[arg(long, default_value = "rules", value_parser = parse_sensor)]
+    sensor: Sensor,
     /// Also write a contact sheet of the families (one scene each: IR | depth | RGB) to this PNG.
     #[arg(long)]
     contact_sheet: Option<PathBuf>,
@@ -124,6 +130,10 @@ fn parse_edges(s: &str) -> Result<Edges, String> {
     parse_named(&Edges::ALL, "edge model", s)
 }
 
+fn parse_sensor(s: &str) -> Result<Sensor, String> {
+    parse_named(&Sensor::ALL, "sensor", s)
+}
+
 impl TryFrom<&SynthArgs> for SynthParams {
     type Error = CliError;
 
@@ -143,6 +153,7 @@ impl TryFrom<&SynthArgs> for SynthParams {
             family: a.family,
             holes: a.holes,
             edges: a.edges,
+            sensor: a.sensor,
             ..Default::default()
         })
     }

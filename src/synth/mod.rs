@@ -79,6 +79,7 @@
 mod camera;
 mod geom;
 mod layout;
+mod matcher;
 mod negatives;
 mod noise;
 mod parts;
@@ -101,11 +102,12 @@ use crate::rng::{Xoshiro256, splitmix64};
 
 use camera::Camera;
 use layout::{Layout, sample_layout};
+pub use matcher::Sensor;
 use negatives::negative_labels;
 use positives::{AngleSets, POS_RULE, positive_labels};
 use raster::{edge_map, raycast, to_units};
 use sensor::sensor_depth;
-use shading::{ambient_occlusion, render_ir, render_rgb};
+use shading::{ambient_occlusion, reflectance, render_ir, render_rgb};
 pub use sheet::contact_sheet;
 pub use stereo::{Edges, Holes};
 pub use world::Family;
@@ -140,6 +142,9 @@ pub struct SynthParams {
     /// How the randomised worlds' depth edges look (default [`Edges::Window`], a block
     /// matcher's; the classic family keeps its own sensor model either way).
     pub edges: Edges,
+    /// Which depth sensor the randomised worlds are seen through (default [`Sensor::Rules`];
+    /// with [`Sensor::Matched`], `holes` and `edges` do not apply).
+    pub sensor: Sensor,
 }
 
 impl Default for SynthParams {
@@ -154,6 +159,7 @@ impl Default for SynthParams {
             family: Some(Family::Classic),
             holes: Holes::default(),
             edges: Edges::default(),
+            sensor: Sensor::default(),
         }
     }
 }
@@ -244,6 +250,10 @@ fn render_world(seed: u64, params: &SynthParams, family: Family) -> SynthScene {
     let mut holes_rng = root.fork();
     // And this after it, so that `Edges::Sharp` renders those scenes unchanged.
     let mut edges_rng = root.fork();
+    // And the matching sensor's after that, so that `Sensor::Rules` renders them unchanged too.
+    let mut match_rng = root.fork();
+    // And `Sensor::Both`'s coin its own, so that its matched scenes are `Sensor::Matched`'s.
+    let mut coin_rng = root.fork();
 
     let world = sample_world(&mut layout_rng, params, family);
     let raster = raycast(&world.layout, &world.camera);
@@ -251,15 +261,30 @@ fn render_world(seed: u64, params: &SynthParams, family: Family) -> SynthScene {
     let scale = world.depth_scale;
     let clean_depth = DepthImage::new(w, h, raster.z.iter().map(|&z| to_units(z, scale)).collect(), scale);
     let albedo = albedo(&world.layout, &raster);
-    let (mut units, shadow) = world.sensor.depth(&raster, &world.camera, &albedo, scale, &mut depth_rng);
-    if params.edges == Edges::Window {
-        stereo::WindowEdges::sample(&mut edges_rng).apply(&raster, &albedo, scale, &mut units);
-    }
-    if params.holes == Holes::Structured {
-        stereo::StructuredHoles::sample(&mut holes_rng, raster.w, raster.h).apply(&raster, &albedo, &mut units);
-    }
-    let depth = DepthImage::new(w, h, units, scale);
     let ao = ambient_occlusion(&raster);
+    let matched = match params.sensor {
+        Sensor::Rules => false,
+        Sensor::Matched => true,
+        Sensor::Both => coin_rng.chance(0.5),
+    };
+    let (units, shadow) = if matched {
+        let m = matcher::Matcher::sample(&mut match_rng);
+        let grey = reflectance(&world.layout, &raster, &ao);
+        let s = &world.sensor;
+        let units = m.depth(&raster, &grey, world.camera.fx, s.baseline, s.side, scale, &mut match_rng);
+        // The IR image is shaded as for the rules sensor, its projector shadow included.
+        (units, stereo::occlusion(&raster, world.camera.fx, s.baseline, s.side))
+    } else {
+        let (mut units, shadow) = world.sensor.depth(&raster, &world.camera, &albedo, scale, &mut depth_rng);
+        if params.edges == Edges::Window {
+            stereo::WindowEdges::sample(&mut edges_rng).apply(&raster, &albedo, scale, &mut units);
+        }
+        if params.holes == Holes::Structured {
+            stereo::StructuredHoles::sample(&mut holes_rng, raster.w, raster.h).apply(&raster, &albedo, &mut units);
+        }
+        (units, shadow)
+    };
+    let depth = DepthImage::new(w, h, units, scale);
     let mut ir = render_ir(&world.layout, &raster, &shadow, &ao, &mut ir_rng);
     world.sensor.add_dots(&mut ir, &raster, &albedo, &mut ir_rng);
     let rgb = render_rgb(&world.layout, &raster, &ao, &mut rgb_rng);
@@ -528,6 +553,42 @@ mod tests {
             }
         }
         assert!(moved > 100, "{moved}");
+    }
+
+    #[test]
+    fn the_matching_sensor_changes_only_the_depth_and_reads_most_of_a_scene() {
+        for (seed, family) in [(6, Family::Rods), (7, Family::Brackets)] {
+            let p = |sensor| SynthParams { family: Some(family), sensor, ..small() };
+            let (rules, matched) = (render(seed, &p(Sensor::Rules)), render(seed, &p(Sensor::Matched)));
+            assert_eq!(matched, render(seed, &p(Sensor::Matched)), "{family}: deterministic");
+            assert_eq!(
+                (&rules.clean_depth, &rules.ir, &rules.labels),
+                (&matched.clean_depth, &matched.ir, &matched.labels)
+            );
+            assert_ne!(rules.depth, matched.depth);
+            // It reads most pixels, most of them within 3 % of the truth (at 320 px wide, fx·B
+            // is 7–30 px), and loses some.
+            let (units, clean) = (&matched.depth.units, &matched.clean_depth.units);
+            let read = units.iter().filter(|&&u| u != 0).count() as f64 / units.len() as f64;
+            let close = units.iter().zip(clean).filter(|&(&u, &c)| u != 0 && u.abs_diff(c) as f64 <= 0.03 * c as f64);
+            let close = close.count() as f64 / units.len() as f64;
+            assert!(read > 0.6 && read < 0.999, "{family}: read {read}");
+            assert!(close > 0.9 * read, "{family}: close {close} of read {read}");
+        }
+        // `Both` is one or the other per scene.
+        let both = SynthParams { family: Some(Family::Rods), sensor: Sensor::Both, ..small() };
+        let kinds: std::collections::BTreeSet<bool> = (0..8)
+            .map(|s| {
+                let d = render(s, &both).depth;
+                assert!(
+                    [Sensor::Rules, Sensor::Matched]
+                        .iter()
+                        .any(|&sensor| render(s, &SynthParams { sensor, ..both }).depth == d)
+                );
+                d == render(s, &SynthParams { sensor: Sensor::Matched, ..both }).depth
+            })
+            .collect();
+        assert_eq!(kinds.len(), 2, "8 scenes of `both` draw both sensors");
     }
 
     #[test]

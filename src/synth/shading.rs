@@ -82,6 +82,22 @@ pub(super) fn render_ir(layout: &Layout, r: &Raster, shadow: &[bool], ao: &[f64]
     IrImage { width: w as u32, height: h as u32, data, bits: 8 }
 }
 
+/// Each pixel's shaded IR reflectance, about 0..1 (more on glints): what the IR image shows
+/// before the emitter's fall-off with distance, vignetting, shadows and noise. The matching
+/// sensor forms its own images from it.
+pub(super) fn reflectance(layout: &Layout, r: &Raster, ao: &[f64]) -> Vec<f64> {
+    (0..r.w * r.h)
+        .into_par_iter()
+        .map(|i| {
+            let (x, y) = (i % r.w, i / r.w);
+            let m = layout.material(r.surf[i]);
+            let cos = dot3(r.normal[i], r.view(i)).max(0.0);
+            let spec = m.spec * 0.6 * cos.powi(40);
+            (m.ir * (0.12 + 0.88 * cos) * texture(layout, r.surf[i], &m, x, y) + spec) * ao[i]
+        })
+        .collect()
+}
+
 /// The colour image under a ceiling key light and the room's hemisphere light, with
 /// texture, dirt on the tote, highlights and noise.
 pub(super) fn render_rgb(layout: &Layout, r: &Raster, ao: &[f64], rng: &mut Xoshiro256) -> image::RgbImage {
