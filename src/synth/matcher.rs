@@ -11,16 +11,15 @@
 //! the noise-free raster into it with a depth test. What the first imager (and so the
 //! projector) cannot see, the second sees unlit: ambient light only, no dots.
 //!
-//! Matching is census-based, as in the D400 family's block matcher rather than the ZNCC of
-//! `training/grasplab_train/matching.py` (the check renderer's sensor, so the two stay
-//! different matchers): a census transform of each image (5×5 or 7×7), the Hamming distance
-//! plus a little absolute difference, summed over a square window (5–9 px), integer
-//! disparities, a parabola or an equiangular fit for the sub-pixel part, quantised to 1/8–1/32 px (the
-//! parabola locks onto whole pixels more: terraces on sloped faces); then the checks a
-//! D400 exposes: texture (the first image's window deviation), score (the winner's mean
-//! Hamming distance), uniqueness (against the best match more than a pixel away) and
-//! left-right consistency within one pixel, and the search range's ends. Everything is drawn
-//! per scene.
+//! Matching scores square windows (5–9 px) over integer disparities, per scene by one of two
+//! costs: census (a 5×5 or 7×7 census transform, Hamming distance plus a little absolute
+//! difference, as in the D400 family's matcher) or ZNCC (zero-mean normalised cross-correlation,
+//! which fattens foregrounds more: a window across an edge is ruled by the edge's contrast).
+//! The sub-pixel part comes from a parabola or an equiangular fit, quantised to 1/8–1/32 px (the
+//! parabola locks onto whole pixels more: terraces on sloped faces); then the checks a D400
+//! exposes: texture (the first image's window deviation), score (the winner's cost per pixel),
+//! uniqueness (against the best match more than a pixel away), left-right consistency within
+//! one pixel, and the search range's ends. Everything is drawn per scene.
 
 use rayon::prelude::*;
 
@@ -58,6 +57,18 @@ impl Sensor {
         [("rules", Sensor::Rules), ("matched", Sensor::Matched), ("both", Sensor::Both)];
 }
 
+/// How the matcher scores a window's match.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Cost {
+    /// The census transform (radius 2: 5×5, 24 bits; 3: 7×7, 48 bits), Hamming distance plus
+    /// `ad_weight` × the absolute difference (grey levels, capped at [`AD_CAP`]).
+    Census { radius: usize, ad_weight: f64 },
+    /// Zero-mean normalised cross-correlation: 1 − ZNCC. Normalised, so a window across an
+    /// edge is ruled by the edge's contrast, which moves with the nearer surface: it fattens
+    /// foregrounds more than census does.
+    Zncc,
+}
+
 /// One scene's matching sensor: how the images are formed and how they are matched.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Matcher {
@@ -75,15 +86,14 @@ pub(super) struct Matcher {
     read_noise: f64,
     /// Shot noise: variance per grey level of signal.
     shot: f64,
-    /// Census window radius (2: 5×5, 24 bits; 3: 7×7, 48 bits).
-    census_radius: usize,
+    /// How a window's match is scored.
+    cost: Cost,
     /// Aggregation window radius ((2r+1)² pixels).
     window: usize,
-    /// Weight of the absolute difference (grey levels, capped at [`AD_CAP`]) beside the census.
-    ad_weight: f64,
     /// The least standard deviation of the first image's window, grey levels.
     texture: f64,
-    /// The largest mean Hamming distance of the winner, as a share of the census bits.
+    /// The largest cost of the winner per pixel: its mean Hamming distance as a share of the
+    /// census bits, or 1 − its ZNCC.
     score: f64,
     /// The winner's cost must stay below this share of the best one more than a pixel away.
     uniqueness: f64,
@@ -97,6 +107,12 @@ impl Matcher {
     /// A matching sensor drawn at random.
     pub(super) fn sample(rng: &mut Xoshiro256) -> Self {
         let sigma = rng.range(0.6, 1.3);
+        let (cost, score) = if rng.chance(0.5) {
+            let radius = if rng.chance(0.5) { 2 } else { 3 };
+            (Cost::Census { radius, ad_weight: rng.range(0.0, 0.4) }, rng.range(0.38, 0.48))
+        } else {
+            (Cost::Zncc, rng.range(0.4, 0.6))
+        };
         Self {
             // Larger dots, fewer of them, so that they cover about as much.
             density: rng.range(0.15, 0.4) / (1.0 + 4.0 * sigma * sigma),
@@ -106,11 +122,10 @@ impl Matcher {
             gain: rng.range(0.8, 1.2),
             read_noise: rng.range(1.0, 2.5),
             shot: rng.range(0.02, 0.08),
-            census_radius: if rng.chance(0.5) { 2 } else { 3 },
+            cost,
             window: rng.int(2, 4),
-            ad_weight: rng.range(0.0, 0.4),
             texture: rng.range(1.5, 3.5),
-            score: rng.range(0.38, 0.48),
+            score,
             uniqueness: rng.range(0.8, 0.95),
             subpixel: [8.0, 16.0, 32.0][rng.int(0, 2)],
             equiangular: rng.chance(0.5),
@@ -196,27 +211,23 @@ impl Matcher {
     /// Disparity (pixels, 0 = no reading) of each first-image pixel, searched over
     /// `d_min..=d_max`, after the checks (the module docs).
     fn match_pair(&self, left: &[f32], right: &[f32], w: usize, h: usize, d_min: usize, d_max: usize) -> Vec<f64> {
-        let rc = self.census_radius;
-        let bits = ((2 * rc + 1) * (2 * rc + 1) - 1) as f32;
-        let (cl, cr) = (census(left, w, h, rc), census(right, w, h, rc));
-        let ad = self.ad_weight as f32;
-        let worst = bits + ad * AD_CAP;
         let rad = self.window;
-        // cost[k][i]: the window's summed cost at disparity d_min + k.
-        let cost: Vec<Vec<f32>> = (d_min..=d_max)
-            .into_par_iter()
-            .map(|d| {
-                let mut raw = vec![worst; w * h];
-                for y in 0..h {
-                    for x in d..w {
-                        let (i, j) = (y * w + x, y * w + x - d);
-                        let ham = (cl[i] ^ cr[j]).count_ones() as f32;
-                        raw[i] = ham + ad * (left[i] - right[j]).abs().min(AD_CAP);
-                    }
-                }
-                box_sum(&raw, w, h, rad)
-            })
-            .collect();
+        let count = |x: usize, y: usize| {
+            (((y + rad).min(h - 1) - y.saturating_sub(rad) + 1) * ((x + rad).min(w - 1) - x.saturating_sub(rad) + 1))
+                as f32
+        };
+        let (cost, per_pixel) = match self.cost {
+            Cost::Census { radius, ad_weight } => {
+                let bits = ((2 * radius + 1) * (2 * radius + 1) - 1) as f32;
+                (census_volume(left, right, w, h, (d_min, d_max), radius, ad_weight as f32, rad), bits)
+            }
+            Cost::Zncc => (zncc_volume(left, right, w, h, (d_min, d_max), rad), 0.0),
+        };
+        // The winner's cost per pixel on the `score` scale (mean Hamming distance per census bit,
+        // or 1 − ZNCC, which the volume holds already).
+        let normalised = |c: f32, x: usize, y: usize| {
+            if per_pixel > 0.0 { (c / count(x, y) / per_pixel) as f64 } else { c as f64 }
+        };
         let n = cost.len();
         let (mean, sq) =
             (box_sum(left, w, h, rad), box_sum(&left.iter().map(|v| v * v).collect::<Vec<_>>(), w, h, rad));
@@ -233,7 +244,6 @@ impl Matcher {
                     }
                 }
             }
-            let ny = ((y + rad).min(h - 1) - y.saturating_sub(rad) + 1) as f32;
             for (x, o) in row.iter_mut().enumerate() {
                 let i = y * w + x;
                 let (mut best, mut c0) = (0, f32::INFINITY);
@@ -248,15 +258,14 @@ impl Matcher {
                     .filter(|(k, _)| k.abs_diff(best) > 1)
                     .map(|(_, c)| c[i])
                     .fold(f32::INFINITY, f32::min);
-                let count = ny * ((x + rad).min(w - 1) - x.saturating_sub(rad) + 1) as f32;
-                let m = mean[i] / count;
-                let sd = (sq[i] / count - m * m).max(0.0).sqrt();
+                let m = mean[i] / count(x, y);
+                let sd = (sq[i] / count(x, y) - m * m).max(0.0).sqrt();
                 let d = d_min + best;
                 let lr = x >= d && back[x - d].1 != usize::MAX && back[x - d].1.abs_diff(best) <= 1;
                 let ok = best > 0
                     && best + 1 < n
                     && sd as f64 >= self.texture
-                    && (c0 / count) as f64 <= self.score * bits as f64
+                    && normalised(c0, x, y) <= self.score
                     && (c0 as f64) <= self.uniqueness * second as f64
                     && lr;
                 if !ok {
@@ -272,6 +281,81 @@ impl Matcher {
         });
         out
     }
+}
+
+/// The census cost volume: `cost[k][i]`, the Hamming distance between the census transforms
+/// (radius `rc`) of first-image pixel `i` and second-image pixel `i − d` (d = `range.0 + k`),
+/// plus `ad` × their absolute difference (capped), summed over the (2·`rad` + 1)² window; a
+/// pixel whose partner lies outside the second image costs the most.
+#[allow(clippy::too_many_arguments)]
+fn census_volume(
+    left: &[f32],
+    right: &[f32],
+    w: usize,
+    h: usize,
+    range: (usize, usize),
+    rc: usize,
+    ad: f32,
+    rad: usize,
+) -> Vec<Vec<f32>> {
+    let bits = ((2 * rc + 1) * (2 * rc + 1) - 1) as f32;
+    let (cl, cr) = (census(left, w, h, rc), census(right, w, h, rc));
+    let worst = bits + ad * AD_CAP;
+    (range.0..=range.1)
+        .into_par_iter()
+        .map(|d| {
+            let mut raw = vec![worst; w * h];
+            for y in 0..h {
+                for x in d..w {
+                    let (i, j) = (y * w + x, y * w + x - d);
+                    let ham = (cl[i] ^ cr[j]).count_ones() as f32;
+                    raw[i] = ham + ad * (left[i] - right[j]).abs().min(AD_CAP);
+                }
+            }
+            box_sum(&raw, w, h, rad)
+        })
+        .collect()
+}
+
+/// The ZNCC cost volume: `cost[k][i]` = 1 − the zero-mean normalised cross-correlation of the
+/// (2·`rad` + 1)² windows around first-image pixel `i` and second-image pixel `i − d`
+/// (d = `range.0 + k`); 2 where the second window leaves the image or either is flat.
+fn zncc_volume(left: &[f32], right: &[f32], w: usize, h: usize, range: (usize, usize), rad: usize) -> Vec<Vec<f32>> {
+    let (sl, sll) = (box_sum(left, w, h, rad), box_sum(&left.iter().map(|v| v * v).collect::<Vec<_>>(), w, h, rad));
+    (range.0..=range.1)
+        .into_par_iter()
+        .map(|d| {
+            // The second image shifted by d under the first, so that one window covers both.
+            let mut shifted = vec![0f32; w * h];
+            let mut prod = vec![0f32; w * h];
+            for y in 0..h {
+                for x in d..w {
+                    let i = y * w + x;
+                    shifted[i] = right[i - d];
+                    prod[i] = left[i] * shifted[i];
+                }
+            }
+            let sr = box_sum(&shifted, w, h, rad);
+            let srr = box_sum(&shifted.iter().map(|v| v * v).collect::<Vec<_>>(), w, h, rad);
+            let slr = box_sum(&prod, w, h, rad);
+            (0..w * h)
+                .map(|i| {
+                    let (x, y) = (i % w, i / w);
+                    if x < d + rad {
+                        return 2.0;
+                    }
+                    let n = (((y + rad).min(h - 1) - y.saturating_sub(rad) + 1)
+                        * ((x + rad).min(w - 1) - x.saturating_sub(rad) + 1)) as f32;
+                    let (ml, mr) = (sl[i] / n, sr[i] / n);
+                    let (vl, vr) = (sll[i] / n - ml * ml, srr[i] / n - mr * mr);
+                    if vl <= 1e-6 || vr <= 1e-6 {
+                        return 2.0;
+                    }
+                    1.0 - (slr[i] / n - ml * mr) / (vl * vr).sqrt()
+                })
+                .collect()
+        })
+        .collect()
 }
 
 /// What the second imager sees at one pixel of a row.
@@ -517,9 +601,8 @@ mod tests {
             gain: 1.0,
             read_noise: 1.5,
             shot: 0.04,
-            census_radius: 3,
+            cost: Cost::Census { radius: 3, ad_weight: 0.2 },
             window: 3,
-            ad_weight: 0.2,
             texture: 2.0,
             score: 0.42,
             uniqueness: 0.9,
@@ -537,24 +620,27 @@ mod tests {
     fn matching_reads_lit_surfaces_loses_dark_ones_and_the_occluded_band() {
         let (z, grey, w, h) = scene();
         let r = raster(z.clone(), w, h);
-        // fx·B = 500 × 0.05 = 25: disparities 41.7 (floor) and 50 (block); the band 8.3 px wide.
-        let units = matcher().depth(&r, &grey, 500.0, 0.05, 1.0, 0.0001, &mut Xoshiro256::new(7));
-        let inner = |x: usize| (10..h - 10).map(move |y| y * w + x);
-        let share = |xs: std::ops::Range<usize>, pred: &dyn Fn(u16, f64) -> bool| {
-            let all: Vec<usize> = xs.flat_map(inner).collect();
-            all.iter().filter(|&&i| pred(units[i], z[i])).count() as f64 / all.len() as f64
-        };
-        let close = |u: u16, z: f64| u != 0 && (u as f64 * 0.0001 - z).abs() < 0.004;
-        // The lit floor and block top read true almost everywhere (away from the steps).
-        assert!(share(110..150, &close) > 0.95, "floor {}", share(110..150, &close));
-        assert!(share(66..94, &close) > 0.95, "block {}", share(66..94, &close));
-        // The black patch: nearly nothing to match.
-        let read = |u: u16, _: f64| u != 0;
-        assert!(share(14..36, &read) < 0.1, "dark patch {}", share(14..36, &read));
-        // The second imager (at +x) cannot see the floor just left of the block (the block
-        // hides it): the band 52..60 is mostly lost, and the floor right of the block reads.
-        assert!(share(53..59, &read) < 0.3, "occluded band {}", share(53..59, &read));
-        assert!(share(104..114, &close) > 0.9, "right of the block {}", share(104..114, &close));
+        let zncc = Matcher { cost: Cost::Zncc, score: 0.5, ..matcher() };
+        for (name, m) in [("census", matcher()), ("zncc", zncc)] {
+            // fx·B = 500 × 0.05 = 25: disparities 41.7 (floor) and 50 (block); the band 8.3 px wide.
+            let units = m.depth(&r, &grey, 500.0, 0.05, 1.0, 0.0001, &mut Xoshiro256::new(7));
+            let inner = |x: usize| (10..h - 10).map(move |y| y * w + x);
+            let share = |xs: std::ops::Range<usize>, pred: &dyn Fn(u16, f64) -> bool| {
+                let all: Vec<usize> = xs.flat_map(inner).collect();
+                all.iter().filter(|&&i| pred(units[i], z[i])).count() as f64 / all.len() as f64
+            };
+            let close = |u: u16, z: f64| u != 0 && (u as f64 * 0.0001 - z).abs() < 0.004;
+            // The lit floor and block top read true almost everywhere (away from the steps).
+            assert!(share(110..150, &close) > 0.95, "{name}: floor {}", share(110..150, &close));
+            assert!(share(66..94, &close) > 0.95, "{name}: block {}", share(66..94, &close));
+            // The black patch: nearly nothing to match.
+            let read = |u: u16, _: f64| u != 0;
+            assert!(share(14..36, &read) < 0.1, "{name}: dark patch {}", share(14..36, &read));
+            // The second imager (at +x) cannot see the floor just left of the block (the block
+            // hides it): the band 52..60 is mostly lost, and the floor right of the block reads.
+            assert!(share(53..59, &read) < 0.3, "{name}: occluded band {}", share(53..59, &read));
+            assert!(share(104..114, &close) > 0.9, "{name}: right of the block {}", share(104..114, &close));
+        }
     }
 
     #[test]
