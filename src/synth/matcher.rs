@@ -212,10 +212,7 @@ impl Matcher {
     /// `d_min..=d_max`, after the checks (the module docs).
     fn match_pair(&self, left: &[f32], right: &[f32], w: usize, h: usize, d_min: usize, d_max: usize) -> Vec<f64> {
         let rad = self.window;
-        let count = |x: usize, y: usize| {
-            (((y + rad).min(h - 1) - y.saturating_sub(rad) + 1) * ((x + rad).min(w - 1) - x.saturating_sub(rad) + 1))
-                as f32
-        };
+        let count = |x: usize, y: usize| window_pixels(x, y, w, h, rad);
         let (cost, per_pixel) = match self.cost {
             Cost::Census { radius, ad_weight } => {
                 let bits = ((2 * radius + 1) * (2 * radius + 1) - 1) as f32;
@@ -344,8 +341,7 @@ fn zncc_volume(left: &[f32], right: &[f32], w: usize, h: usize, range: (usize, u
                     if x < d + rad {
                         return 2.0;
                     }
-                    let n = (((y + rad).min(h - 1) - y.saturating_sub(rad) + 1)
-                        * ((x + rad).min(w - 1) - x.saturating_sub(rad) + 1)) as f32;
+                    let n = window_pixels(x, y, w, h, rad);
                     let (ml, mr) = (sl[i] / n, sr[i] / n);
                     let (vl, vr) = (sll[i] / n - ml * ml, srr[i] / n - mr * mr);
                     if vl <= 1e-6 || vr <= 1e-6 {
@@ -520,6 +516,11 @@ fn census(img: &[f32], w: usize, h: usize, r: usize) -> Vec<u64> {
             bits
         })
         .collect()
+}
+
+/// How many pixels the `(2r+1)²` window around `(x, y)` holds inside a `w`×`h` image.
+fn window_pixels(x: usize, y: usize, w: usize, h: usize, r: usize) -> f32 {
+    (((y + r).min(h - 1) - y.saturating_sub(r) + 1) * ((x + r).min(w - 1) - x.saturating_sub(r) + 1)) as f32
 }
 
 /// The sum of `v` over each pixel's `(2r+1)²` window, clipped at the borders (separable
