@@ -132,9 +132,10 @@ impl Matcher {
         }
     }
 
-    /// The depth in units of `scale` (0 = no reading), given each pixel's shaded reflectance
-    /// `grey` (0..1, more where glints are), the focal length, and the second imager
-    /// `side`·`baseline` metres along +x of the first.
+    /// The depth in units of `scale` (0 = no reading) and the first imager's 8-bit IR image it
+    /// was matched from (dots and all), given each pixel's shaded reflectance `grey` (0..1,
+    /// more where glints are), the focal length, and the second imager `side`·`baseline`
+    /// metres along +x of the first.
     #[allow(clippy::too_many_arguments)]
     pub(super) fn depth(
         &self,
@@ -145,7 +146,7 @@ impl Matcher {
         side: f64,
         scale: f64,
         rng: &mut Xoshiro256,
-    ) -> Vec<u16> {
+    ) -> (Vec<u16>, Vec<u16>) {
         let (w, h) = (r.w, r.h);
         // Mirrored when the second imager sits at −x, so that it always sits at +x below.
         let mirror = |v: &[f64]| -> Vec<f64> {
@@ -160,7 +161,10 @@ impl Matcher {
         let disparity = self.match_pair(&left, &right, w, h, d_min, d_max);
         let units: Vec<u16> =
             disparity.iter().map(|&d| if d > 0.0 { to_units(fx * baseline / d, scale) } else { 0 }).collect();
-        if side > 0.0 { units } else { units.chunks(w).flat_map(|row| row.iter().rev().copied()).collect() }
+        let ir: Vec<u16> = left.iter().map(|&v| v as u16).collect();
+        let unmirror =
+            |v: Vec<u16>| if side > 0.0 { v } else { v.chunks(w).flat_map(|row| row.iter().rev().copied()).collect() };
+        (unmirror(units), unmirror(ir))
     }
 
     /// The two 8-bit IR images (as `f32`), from each pixel's camera depth `z` and reflectance
@@ -624,7 +628,7 @@ mod tests {
         let zncc = Matcher { cost: Cost::Zncc, score: 0.5, ..matcher() };
         for (name, m) in [("census", matcher()), ("zncc", zncc)] {
             // fx·B = 500 × 0.05 = 25: disparities 41.7 (floor) and 50 (block); the band 8.3 px wide.
-            let units = m.depth(&r, &grey, 500.0, 0.05, 1.0, 0.0001, &mut Xoshiro256::new(7));
+            let (units, _) = m.depth(&r, &grey, 500.0, 0.05, 1.0, 0.0001, &mut Xoshiro256::new(7));
             let inner = |x: usize| (10..h - 10).map(move |y| y * w + x);
             let share = |xs: std::ops::Range<usize>, pred: &dyn Fn(u16, f64) -> bool| {
                 let all: Vec<usize> = xs.flat_map(inner).collect();
@@ -648,12 +652,18 @@ mod tests {
     fn a_mirrored_sensor_puts_the_band_on_the_other_side() {
         let (z, grey, w, h) = scene();
         let r = raster(z, w, h);
-        let units = matcher().depth(&r, &grey, 500.0, 0.05, -1.0, 0.0001, &mut Xoshiro256::new(7));
+        let (units, ir) = matcher().depth(&r, &grey, 500.0, 0.05, -1.0, 0.0001, &mut Xoshiro256::new(7));
         let lost = |xs: std::ops::Range<usize>| {
             let all: Vec<usize> = xs.flat_map(|x| (10..h - 10).map(move |y| y * w + x)).collect();
             all.iter().filter(|&&i| units[i] == 0).count() as f64 / all.len() as f64
         };
         assert!(lost(101..107) > 0.7, "band right of the block {}", lost(101..107));
+        // The IR image comes back the right way round: the black patch where it is.
+        let mean = |xs: std::ops::Range<usize>| {
+            let all: Vec<usize> = xs.flat_map(|x| (0..h).map(move |y| y * w + x)).collect();
+            all.iter().map(|&i| ir[i] as f64).sum::<f64>() / all.len() as f64
+        };
+        assert!(mean(14..36) * 4.0 < mean(110..150), "IR {} vs {}", mean(14..36), mean(110..150));
         assert!(lost(46..54) < 0.1, "left of the block {}", lost(46..54));
     }
 

@@ -267,13 +267,13 @@ fn render_world(seed: u64, params: &SynthParams, family: Family) -> SynthScene {
         Sensor::Matched => true,
         Sensor::Both => coin_rng.chance(0.5),
     };
-    let (units, shadow) = if matched {
+    let (units, ir) = if matched {
         let m = matcher::Matcher::sample(&mut match_rng);
         let grey = reflectance(&world.layout, &raster, &ao);
         let s = &world.sensor;
-        let units = m.depth(&raster, &grey, world.camera.fx, s.baseline, s.side, scale, &mut match_rng);
-        // The IR image is shaded as for the rules sensor, its projector shadow included.
-        (units, stereo::occlusion(&raster, world.camera.fx, s.baseline, s.side))
+        let (units, ir) = m.depth(&raster, &grey, world.camera.fx, s.baseline, s.side, scale, &mut match_rng);
+        // The IR image is the one the depth was matched from, as a stereo camera's IR stream is.
+        (units, IrImage { width: w, height: h, data: ir, bits: 8 })
     } else {
         let (mut units, shadow) = world.sensor.depth(&raster, &world.camera, &albedo, scale, &mut depth_rng);
         if params.edges == Edges::Window {
@@ -282,11 +282,11 @@ fn render_world(seed: u64, params: &SynthParams, family: Family) -> SynthScene {
         if params.holes == Holes::Structured {
             stereo::StructuredHoles::sample(&mut holes_rng, raster.w, raster.h).apply(&raster, &albedo, &mut units);
         }
-        (units, shadow)
+        let mut ir = render_ir(&world.layout, &raster, &shadow, &ao, &mut ir_rng);
+        world.sensor.add_dots(&mut ir, &raster, &albedo, &mut ir_rng);
+        (units, ir)
     };
     let depth = DepthImage::new(w, h, units, scale);
-    let mut ir = render_ir(&world.layout, &raster, &shadow, &ao, &mut ir_rng);
-    world.sensor.add_dots(&mut ir, &raster, &albedo, &mut ir_rng);
     let rgb = render_rgb(&world.layout, &raster, &ao, &mut rgb_rng);
     let fx = world.camera.fx;
     let labels = draw_labels(&raster, &clean_depth, params.gripper, fx, &mut label_rng);
@@ -556,16 +556,13 @@ mod tests {
     }
 
     #[test]
-    fn the_matching_sensor_changes_only_the_depth_and_reads_most_of_a_scene() {
+    fn the_matching_sensor_changes_only_depth_and_ir_and_reads_most_of_a_scene() {
         for (seed, family) in [(6, Family::Rods), (7, Family::Brackets)] {
             let p = |sensor| SynthParams { family: Some(family), sensor, ..small() };
             let (rules, matched) = (render(seed, &p(Sensor::Rules)), render(seed, &p(Sensor::Matched)));
             assert_eq!(matched, render(seed, &p(Sensor::Matched)), "{family}: deterministic");
-            assert_eq!(
-                (&rules.clean_depth, &rules.ir, &rules.labels),
-                (&matched.clean_depth, &matched.ir, &matched.labels)
-            );
-            assert_ne!(rules.depth, matched.depth);
+            assert_eq!((&rules.clean_depth, &rules.labels), (&matched.clean_depth, &matched.labels));
+            assert_ne!((&rules.depth, &rules.ir), (&matched.depth, &matched.ir));
             // It reads most pixels, most of them within 3 % of the truth (at 320 px wide, fx·B
             // is 7–30 px), and loses some.
             let (units, clean) = (&matched.depth.units, &matched.clean_depth.units);
