@@ -89,7 +89,7 @@ pub struct SynthArgs {
     edges: Edges,
     /// Which depth sensor the randomised worlds are seen through: `rules` (where a stereo
     /// camera loses readings, written down; `--holes` and `--edges` shape it), `matched` (depth
-    /// found by census block matching of two rendered IR images, holes and edges wherever
+    /// found by block matching of two rendered IR images, census or ZNCC per scene, holes and edges wherever
     /// matching fails) or `both` (one or the other per scene).
     #[arg(long, default_value = "rules", value_parser = parse_sensor)]
     sensor: Sensor,

@@ -149,9 +149,7 @@ impl Matcher {
     ) -> (Vec<u16>, Vec<u16>) {
         let (w, h) = (r.w, r.h);
         // Mirrored when the second imager sits at −x, so that it always sits at +x below.
-        let mirror = |v: &[f64]| -> Vec<f64> {
-            if side > 0.0 { v.to_vec() } else { v.chunks(w).flat_map(|row| row.iter().rev().copied()).collect() }
-        };
+        let mirror = |v: &[f64]| if side > 0.0 { v.to_vec() } else { mirror_rows(v, w) };
         let (z, grey) = (mirror(&r.z), mirror(grey));
         let (left, right) = self.ir_pair(&z, &grey, w, h, fx * baseline, rng);
         let seen = z.iter().copied().filter(|&v| v > 0.0);
@@ -162,8 +160,7 @@ impl Matcher {
         let units: Vec<u16> =
             disparity.iter().map(|&d| if d > 0.0 { to_units(fx * baseline / d, scale) } else { 0 }).collect();
         let ir: Vec<u16> = left.iter().map(|&v| v as u16).collect();
-        let unmirror =
-            |v: Vec<u16>| if side > 0.0 { v } else { v.chunks(w).flat_map(|row| row.iter().rev().copied()).collect() };
+        let unmirror = |v: Vec<u16>| if side > 0.0 { v } else { mirror_rows(&v, w) };
         (unmirror(units), unmirror(ir))
     }
 
@@ -520,6 +517,11 @@ fn census(img: &[f32], w: usize, h: usize, r: usize) -> Vec<u64> {
             bits
         })
         .collect()
+}
+
+/// `v` (rows of `w`) with each row reversed.
+fn mirror_rows<T: Copy>(v: &[T], w: usize) -> Vec<T> {
+    v.chunks(w).flat_map(|row| row.iter().rev().copied()).collect()
 }
 
 /// How many pixels the `(2r+1)²` window around `(x, y)` holds inside a `w`×`h` image.

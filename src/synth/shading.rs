@@ -64,12 +64,8 @@ pub(super) fn render_ir(layout: &Layout, r: &Raster, shadow: &[bool], ao: &[f64]
         let mut rng = Xoshiro256::stream(noise_seed, y);
         for (x, out) in row.iter_mut().enumerate() {
             let i = y * w + x;
-            let m = layout.material(r.surf[i]);
-            let view = r.view(i);
-            let cos = dot3(r.normal[i], view).max(0.0);
             let falloff = (z_ref / r.z[i]).powi(2);
-            let spec = m.spec * 0.6 * cos.powi(40);
-            let mut v = 235.0 * gain * (m.ir * (0.12 + 0.88 * cos) * texture(layout, r.surf[i], &m, x, y) + spec);
+            let mut v = 235.0 * gain * ir_shade(layout, r, i);
             v *= falloff * ao[i] * vignette(x, y, w, h, 0.35);
             if shadow[i] {
                 v *= 0.55;
@@ -86,16 +82,16 @@ pub(super) fn render_ir(layout: &Layout, r: &Raster, shadow: &[bool], ao: &[f64]
 /// before the emitter's fall-off with distance, vignetting, shadows and noise. The matching
 /// sensor forms its own images from it.
 pub(super) fn reflectance(layout: &Layout, r: &Raster, ao: &[f64]) -> Vec<f64> {
-    (0..r.w * r.h)
-        .into_par_iter()
-        .map(|i| {
-            let (x, y) = (i % r.w, i / r.w);
-            let m = layout.material(r.surf[i]);
-            let cos = dot3(r.normal[i], r.view(i)).max(0.0);
-            let spec = m.spec * 0.6 * cos.powi(40);
-            (m.ir * (0.12 + 0.88 * cos) * texture(layout, r.surf[i], &m, x, y) + spec) * ao[i]
-        })
-        .collect()
+    (0..r.w * r.h).into_par_iter().map(|i| ir_shade(layout, r, i) * ao[i]).collect()
+}
+
+/// Pixel `i`'s IR shading by the emitter at the camera: albedo × (a little ambient + cos),
+/// textured, plus a specular glint.
+fn ir_shade(layout: &Layout, r: &Raster, i: usize) -> f64 {
+    let m = layout.material(r.surf[i]);
+    let cos = dot3(r.normal[i], r.view(i)).max(0.0);
+    let spec = m.spec * 0.6 * cos.powi(40);
+    m.ir * (0.12 + 0.88 * cos) * texture(layout, r.surf[i], &m, i % r.w, i / r.w) + spec
 }
 
 /// The colour image under a ceiling key light and the room's hemisphere light, with
