@@ -210,7 +210,7 @@ pub fn render(seed: u64, params: &SynthParams) -> SynthScene {
 /// scenes of a mix are exactly the classic renderer's).
 fn drawn_family(seed: u64) -> Family {
     let mut s = seed ^ 0x0066_616D_696C_7921; // "family!"
-    Family::ALL[(splitmix64(&mut s) % Family::ALL.len() as u64) as usize]
+    Family::MIX[(splitmix64(&mut s) % Family::MIX.len() as u64) as usize]
 }
 
 /// The classic look: one tote, chain links, a structured-light sensor (the module docs).
@@ -592,7 +592,8 @@ mod tests {
     fn the_mix_draws_every_family_and_its_classic_scenes_are_the_classic_renderer() {
         let p = SynthParams { family: None, ..small() };
         let drawn: std::collections::BTreeSet<_> = (0..200).map(drawn_family).collect();
-        assert_eq!(drawn.len(), Family::ALL.len());
+        assert_eq!(drawn.len(), Family::MIX.len());
+        assert!(!drawn.contains(&Family::Clutter), "clutter only when named");
         let seed = (0..).find(|&s| drawn_family(s) == Family::Classic).unwrap();
         assert_eq!(render(seed, &p), render(seed, &SynthParams { family: Some(Family::Classic), ..p }));
         for f in Family::ALL {

@@ -39,11 +39,30 @@ pub enum Family {
     Brackets,
     /// All of the above in one bin.
     Mixed,
+    /// Heaps of irregular parts: each joins two to four boxes, lying cylinders and discs of
+    /// random sizes at random turns, heaped and touching, most of another finish than the
+    /// last. Rendered only when named: the mix keeps the nine families above, so that earlier
+    /// seeds render the same scenes.
+    Clutter,
 }
 
 impl Family {
-    /// Every family, in a fixed order (the order the mix draws from).
-    pub const ALL: [Family; 9] = [
+    /// Every family, in a fixed order: the mix's, then [`Family::Clutter`].
+    pub const ALL: [Family; 10] = [
+        Family::Classic,
+        Family::Links,
+        Family::Frames,
+        Family::Rods,
+        Family::Cylinders,
+        Family::Rings,
+        Family::Fins,
+        Family::Brackets,
+        Family::Mixed,
+        Family::Clutter,
+    ];
+
+    /// The families a mix draws from, in the order it draws.
+    pub const MIX: [Family; 9] = [
         Family::Classic,
         Family::Links,
         Family::Frames,
@@ -67,6 +86,7 @@ impl Family {
             Family::Fins => "fins",
             Family::Brackets => "brackets",
             Family::Mixed => "mixed",
+            Family::Clutter => "clutter",
         }
     }
 
@@ -108,9 +128,12 @@ pub(super) fn sample_world(rng: &mut Xoshiro256, p: &SynthParams, family: Family
     let sensor = Stereo::sample(rng);
     let protos: Vec<Proto> = (0..rng.int(1, 3)).map(|_| sample_proto(rng, family)).collect();
     let lot = lot_material(rng);
-    let strays = rng.range(0.0, 0.4);
+    // The same draws for every family, so that adding one changed no other's scenes; a heap
+    // of clutter mixes finishes and touches far more.
+    let clutter = family == Family::Clutter;
+    let strays = rng.range(0.0, 0.4) + if clutter { 0.5 } else { 0.0 };
     let distractors = rng.range(0.0, 0.2);
-    let touching = rng.range(0.0, 0.4);
+    let touching = rng.range(0.0, 0.4) + if clutter { 0.5 } else { 0.0 };
     let n_parts = rng.int(p.parts.0, p.parts.1.max(p.parts.0));
     let piles = sample_piles(rng, &bin);
     // Parts may stand a little above a shallow tote's rim, never absurdly.
@@ -120,6 +143,8 @@ pub(super) fn sample_world(rng: &mut Xoshiro256, p: &SynthParams, family: Family
     let mut materials = Vec::new();
     for _ in 0..n_parts {
         let proto = if rng.chance(distractors) { big_block(rng) } else { protos[rng.int(0, protos.len() - 1)] };
+        // Clutter's parts are each their own shape, not a lot of one prototype.
+        let proto = if clutter && !matches!(proto.kind, Kind::Block(..)) { sample_proto(rng, family) } else { proto };
         let proto = proto.varied(rng);
         let material = if rng.chance(strays) { world_material(rng) } else { lot };
         let part = materials.len();
@@ -235,6 +260,9 @@ struct Proto {
 }
 
 /// The kinds of part, with their dimensions in metres.
+// A compound is a few hundred bytes, copied a few dozen times a scene: not worth a box that
+// would cost `Copy`.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy)]
 enum Kind {
     /// A chain link or frame in a posture.
@@ -254,6 +282,61 @@ enum Kind {
     FlatL(f64, f64, f64, f64),
     /// A plain block: length, width, height.
     Block(f64, f64, f64),
+    /// An irregular part: its first `n` pieces joined.
+    Compound(Compound),
+}
+
+/// Up to four solids joined into one part, each `(turn, (cx, cy, half_x, half_y, h0, h1),
+/// shape)` in the part's frame: turned by `turn` radians about its own centre.
+#[derive(Debug, Clone, Copy)]
+struct Compound {
+    n: usize,
+    pieces: [(f64, [f64; 6], Shape); 4],
+}
+
+impl Compound {
+    /// A random compound: a first box, lying cylinder or disc, and one to three more, each
+    /// centred within the part so far (so that they join), some on top of the first.
+    fn sample(rng: &mut Xoshiro256) -> Compound {
+        let n = rng.int(2, 4);
+        let mut pieces = [(0.0, [0.0; 6], Shape::Box); 4];
+        let (mut ex, mut ey, mut top) = (0.0f64, 0.0f64, 0.0);
+        for (k, piece) in pieces.iter_mut().enumerate().take(n) {
+            let (hx, hy, hz) = (rng.range(0.004, 0.035), rng.range(0.003, 0.02), rng.range(0.004, 0.03));
+            let (cx, cy) = if k == 0 { (0.0, 0.0) } else { (rng.range(-ex, ex), rng.range(-ey, ey)) };
+            let turn = if k == 0 { 0.0 } else { rng.range(0.0, PI) };
+            let h0 = if k > 0 && rng.chance(0.3) { top } else { 0.0 };
+            let (dims, shape) = match rng.unit() {
+                r if r < 0.6 => ([cx, cy, hx, hy, h0, h0 + hz], Shape::Box),
+                r if r < 0.85 => {
+                    let radius = hy.min(0.012);
+                    ([cx, cy, hx, radius, h0, h0 + 2.0 * radius], Shape::Cylinder)
+                }
+                _ => {
+                    let radius = hx.max(hy).min(0.02);
+                    ([cx, cy, radius, radius, h0, h0 + hz], Shape::Ring { inner: 0.0 })
+                }
+            };
+            if k == 0 {
+                top = dims[5];
+            }
+            ex = ex.max(cx.abs() + dims[2]);
+            ey = ey.max(cy.abs() + dims[3]);
+            *piece = (turn, dims, shape);
+        }
+        Compound { n, pieces }
+    }
+
+    /// The compound scaled by `k` in every dimension.
+    fn scaled(mut self, k: f64) -> Compound {
+        for (_, dims, shape) in &mut self.pieces {
+            *dims = dims.map(|v| v * k);
+            if let Shape::Ring { inner } = shape {
+                *inner *= k;
+            }
+        }
+        self
+    }
 }
 
 impl Proto {
@@ -272,6 +355,7 @@ impl Proto {
             Kind::Bracket(l, w, t, h) => Kind::Bracket(v(l), v(w), v(t), v(h)),
             Kind::FlatL(a, b, w, t) => Kind::FlatL(v(a), v(b), v(w), v(t)),
             Kind::Block(l, w, h) => Kind::Block(v(l), v(w), v(h)),
+            Kind::Compound(c) => Kind::Compound(c.scaled(v(1.0))),
         };
         Proto { kind }
     }
@@ -293,7 +377,27 @@ impl Proto {
         Proto { kind }
     }
 
-    /// The solids `(cx, cy, half_x, half_y, h0, h1)` and shapes in the part's frame.
+    /// The part's camera-frame solids, placed at `at` on the floor.
+    fn place(&self, bin: &Bin, at: Placement, part: usize) -> Vec<Cuboid> {
+        let Kind::Compound(c) = self.kind else { return place_pieces(bin, &self.pieces(), at, part) };
+        // Each piece turned about its own centre: placed alone at its centre, at its own yaw.
+        let yaw = at.s.atan2(at.c);
+        c.pieces[..c.n]
+            .iter()
+            .flat_map(|&(turn, [bx, by, hx, hy, h0, h1], shape)| {
+                let centre = Placement {
+                    px: at.px + bx * at.c - by * at.s,
+                    py: at.py + bx * at.s + by * at.c,
+                    c: (yaw + turn).cos(),
+                    s: (yaw + turn).sin(),
+                };
+                place_pieces(bin, &[([0.0, 0.0, hx, hy, h0, h1], shape)], centre, part)
+            })
+            .collect()
+    }
+
+    /// The solids `(cx, cy, half_x, half_y, h0, h1)` and shapes in the part's frame, each
+    /// turned with the part (a compound's own turns are [`Proto::place`]'s).
     fn pieces(&self) -> Vec<([f64; 6], Shape)> {
         let boxed = |v: Vec<[f64; 6]>| v.into_iter().map(|b| (b, Shape::Box)).collect();
         match self.kind {
@@ -313,6 +417,7 @@ impl Proto {
                 [a / 2.0 - w / 2.0, 0.0, a / 2.0, w / 2.0, 0.0, t],
                 [0.0, b / 2.0 - w / 2.0, w / 2.0, b / 2.0 - w / 2.0, 0.0, t],
             ]),
+            Kind::Compound(c) => c.pieces[..c.n].iter().map(|&(_, dims, shape)| (dims, shape)).collect(),
         }
     }
 }
@@ -324,7 +429,7 @@ fn big_block(rng: &mut Xoshiro256) -> Proto {
 
 /// One prototype of `family`'s parts.
 fn sample_proto(rng: &mut Xoshiro256, family: Family) -> Proto {
-    let family = if family == Family::Mixed { Family::ALL[rng.int(1, 7)] } else { family };
+    let family = if family == Family::Mixed { Family::MIX[rng.int(1, 7)] } else { family };
     let kind = match family {
         Family::Classic | Family::Links | Family::Mixed => {
             let posture = match rng.unit() {
@@ -366,6 +471,7 @@ fn sample_proto(rng: &mut Xoshiro256, family: Family) -> Proto {
             let base = rng.chance(0.5).then(|| (rng.range(0.02, 0.05), rng.range(0.003, 0.01)));
             Kind::Fin(rng.range(0.02, 0.08), rng.range(0.0015, 0.006), rng.range(0.012, 0.05), base)
         }
+        Family::Clutter => Kind::Compound(Compound::sample(rng)),
         Family::Brackets => {
             let t = rng.range(0.002, 0.008);
             if rng.chance(0.6) {
@@ -411,14 +517,52 @@ fn place(
         };
         let yaw = rng.range(0.0, 2.0 * PI);
         let at = Placement { px, py, c: yaw.cos(), s: yaw.sin() };
-        let boxes = place_pieces(bin, &proto.pieces(), at, part);
+        let boxes = proto.place(bin, at, part);
         if !on_floor(bin, &boxes) {
             continue;
         }
-        let toppled = || place_pieces(bin, &proto.toppled().pieces(), at, part);
+        let toppled = || proto.toppled().place(bin, at, part);
         if let Some(boxes) = settle(boxes, proto.stands(), toppled, placed, cap) {
             return Some(boxes);
         }
     }
     None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Parts and the solids they are made of, over a few clutter worlds.
+    fn clutter_parts(seeds: std::ops::Range<u64>) -> Vec<Vec<Cuboid>> {
+        let p = SynthParams { width: 320, height: 240, parts: (10, 16), ..SynthParams::default() };
+        let mut parts = Vec::new();
+        for seed in seeds {
+            let world = sample_world(&mut Xoshiro256::new(seed), &p, Family::Clutter);
+            let n = world.layout.materials.len();
+            parts.extend((0..n).map(|k| world.layout.cuboids.iter().filter(|c| c.part == k).copied().collect()));
+        }
+        parts.into_iter().filter(|p: &Vec<Cuboid>| !p.is_empty()).collect()
+    }
+
+    #[test]
+    fn clutter_parts_join_solids_at_their_own_turns_and_heap_up() {
+        let parts = clutter_parts(0..6);
+        assert!(parts.len() >= 30, "{} parts placed", parts.len());
+        // Two to four solids a part (a distractor block is one), most turned against each other.
+        assert!(parts.iter().all(|p| (1..=4).contains(&p.len())));
+        let compound = parts.iter().filter(|p| p.len() >= 2).count();
+        assert!(compound * 10 >= parts.len() * 7, "{compound} of {} parts compound", parts.len());
+        let turned = parts
+            .iter()
+            .filter(|p| p.len() >= 2 && p.iter().any(|c| (c.c * p[0].s - c.s * p[0].c).abs() > 0.05))
+            .count();
+        assert!(turned * 10 >= compound * 8, "{turned} of {compound} compounds have turned pieces");
+        // Solids of several shapes, and parts resting on others.
+        let shapes: std::collections::BTreeSet<_> =
+            parts.iter().flatten().map(|c| std::mem::discriminant(&c.shape)).map(|d| format!("{d:?}")).collect();
+        assert_eq!(shapes.len(), 3, "boxes, lying cylinders and discs");
+        let stacked = parts.iter().filter(|p| p.iter().map(|c| c.h0).fold(f64::MAX, f64::min) > 1e-9).count();
+        assert!(stacked * 5 >= parts.len(), "{stacked} of {} parts rest on others", parts.len());
+    }
 }
