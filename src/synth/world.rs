@@ -40,26 +40,23 @@ pub enum Family {
     /// All of the above in one bin.
     Mixed,
     /// Heaps of irregular parts: each joins two to four boxes, lying cylinders and discs of
-    /// random sizes at random turns, heaped and touching, most of another finish than the
-    /// last. Rendered only when named: the mix keeps the nine families above, so that earlier
+    /// random sizes at random turns, heaped and touching, many in finishes of their own.
+    /// Rendered only when named: the mix keeps the nine families above, so that earlier
     /// seeds render the same scenes.
     Clutter,
 }
 
 impl Family {
     /// Every family, in a fixed order: the mix's, then [`Family::Clutter`].
-    pub const ALL: [Family; 10] = [
-        Family::Classic,
-        Family::Links,
-        Family::Frames,
-        Family::Rods,
-        Family::Cylinders,
-        Family::Rings,
-        Family::Fins,
-        Family::Brackets,
-        Family::Mixed,
-        Family::Clutter,
-    ];
+    pub const ALL: [Family; 10] = {
+        let mut all = [Family::Clutter; 10];
+        let mut i = 0;
+        while i < Family::MIX.len() {
+            all[i] = Family::MIX[i];
+            i += 1;
+        }
+        all
+    };
 
     /// The families a mix draws from, in the order it draws.
     pub const MIX: [Family; 9] = [
