@@ -333,20 +333,23 @@ pub(super) fn sample_position(rng: &mut Xoshiro256, bin: &Bin, piles: &Piles) ->
 
 /// The camera-frame boxes of a part in `posture` at `at`, standing on the floor.
 fn place_boxes(bin: &Bin, posture: Posture, dims: LinkDims, at: Placement, part: usize) -> Vec<Cuboid> {
-    let pieces: Vec<_> = part_boxes(posture, dims, 0.0).into_iter().map(|b| (b, Shape::Box)).collect();
+    let pieces: Vec<_> = part_boxes(posture, dims, 0.0).into_iter().map(|b| (0.0, b, Shape::Box)).collect();
     place_pieces(bin, &pieces, at, part)
 }
 
-/// The camera-frame solids of a part made of `pieces` (`(cx, cy, half_x, half_y, h0, h1)` in
-/// its own frame, and their shapes) at `at`, standing on the floor.
-pub(super) fn place_pieces(bin: &Bin, pieces: &[([f64; 6], Shape)], at: Placement, part: usize) -> Vec<Cuboid> {
+/// The camera-frame solids of a part made of `pieces` (each `(turn, (cx, cy, half_x, half_y,
+/// h0, h1), shape)` in its own frame: turned by `turn` radians about its own centre) at `at`,
+/// standing on the floor.
+pub(super) fn place_pieces(bin: &Bin, pieces: &[(f64, [f64; 6], Shape)], at: Placement, part: usize) -> Vec<Cuboid> {
     let Placement { px, py, c, s } = at;
     pieces
         .iter()
-        .map(|&([bx, by, hx, hy, h0, h1], shape)| {
+        .map(|&(turn, [bx, by, hx, hy, h0, h1], shape)| {
             let (lx, ly) = (px + bx * c - by * s, py + bx * s + by * c);
             let (x, y) = bin.world(lx, ly);
-            let (wc, ws) = (c * bin.c - s * bin.s, s * bin.c + c * bin.s);
+            // The piece's own turn after the part's: a turn of 0 leaves (c, s) exactly as it is.
+            let (pc, ps) = (c * turn.cos() - s * turn.sin(), s * turn.cos() + c * turn.sin());
+            let (wc, ws) = (pc * bin.c - ps * bin.s, ps * bin.c + pc * bin.s);
             Cuboid { x, y, c: wc, s: ws, hl: hx, hw: hy, h0, h1, part, shape }
         })
         .collect()

@@ -374,35 +374,16 @@ impl Proto {
         Proto { kind }
     }
 
-    /// The part's camera-frame solids, placed at `at` on the floor.
-    fn place(&self, bin: &Bin, at: Placement, part: usize) -> Vec<Cuboid> {
-        let Kind::Compound(c) = self.kind else { return place_pieces(bin, &self.pieces(), at, part) };
-        // Each piece turned about its own centre: placed alone at its centre, at its own yaw.
-        let yaw = at.s.atan2(at.c);
-        c.pieces[..c.n]
-            .iter()
-            .flat_map(|&(turn, [bx, by, hx, hy, h0, h1], shape)| {
-                let centre = Placement {
-                    px: at.px + bx * at.c - by * at.s,
-                    py: at.py + bx * at.s + by * at.c,
-                    c: (yaw + turn).cos(),
-                    s: (yaw + turn).sin(),
-                };
-                place_pieces(bin, &[([0.0, 0.0, hx, hy, h0, h1], shape)], centre, part)
-            })
-            .collect()
-    }
-
-    /// The solids `(cx, cy, half_x, half_y, h0, h1)` and shapes in the part's frame, each
-    /// turned with the part (a compound's own turns are [`Proto::place`]'s).
-    fn pieces(&self) -> Vec<([f64; 6], Shape)> {
-        let boxed = |v: Vec<[f64; 6]>| v.into_iter().map(|b| (b, Shape::Box)).collect();
+    /// The solids `(turn, (cx, cy, half_x, half_y, h0, h1), shape)` in the part's frame
+    /// ([`place_pieces`]).
+    fn pieces(&self) -> Vec<(f64, [f64; 6], Shape)> {
+        let boxed = |v: Vec<[f64; 6]>| v.into_iter().map(|b| (0.0, b, Shape::Box)).collect();
         match self.kind {
             Kind::Link(d, posture) => boxed(part_boxes(posture, d, 0.0)),
             Kind::Bar(l, w, h) => boxed(vec![[0.0, 0.0, l / 2.0, w / 2.0, 0.0, h]]),
             Kind::Block(l, w, h) => boxed(vec![[0.0, 0.0, l / 2.0, w / 2.0, 0.0, h]]),
-            Kind::Cylinder(l, r) => vec![([0.0, 0.0, l / 2.0, r, 0.0, 2.0 * r], Shape::Cylinder)],
-            Kind::Ring(r, inner, h) => vec![([0.0, 0.0, r, r, 0.0, h], Shape::Ring { inner })],
+            Kind::Cylinder(l, r) => vec![(0.0, [0.0, 0.0, l / 2.0, r, 0.0, 2.0 * r], Shape::Cylinder)],
+            Kind::Ring(r, inner, h) => vec![(0.0, [0.0, 0.0, r, r, 0.0, h], Shape::Ring { inner })],
             Kind::Fin(l, t, h, None) => boxed(vec![[0.0, 0.0, l / 2.0, t / 2.0, 0.0, h]]),
             Kind::Fin(l, t, h, Some((bw, bt))) => {
                 boxed(vec![[0.0, 0.0, l / 2.0, bw / 2.0, 0.0, bt], [0.0, 0.0, l / 2.0, t / 2.0, bt, bt + h]])
@@ -414,7 +395,7 @@ impl Proto {
                 [a / 2.0 - w / 2.0, 0.0, a / 2.0, w / 2.0, 0.0, t],
                 [0.0, b / 2.0 - w / 2.0, w / 2.0, b / 2.0 - w / 2.0, 0.0, t],
             ]),
-            Kind::Compound(c) => c.pieces[..c.n].iter().map(|&(_, dims, shape)| (dims, shape)).collect(),
+            Kind::Compound(c) => c.pieces[..c.n].to_vec(),
         }
     }
 }
@@ -514,11 +495,11 @@ fn place(
         };
         let yaw = rng.range(0.0, 2.0 * PI);
         let at = Placement { px, py, c: yaw.cos(), s: yaw.sin() };
-        let boxes = proto.place(bin, at, part);
+        let boxes = place_pieces(bin, &proto.pieces(), at, part);
         if !on_floor(bin, &boxes) {
             continue;
         }
-        let toppled = || proto.toppled().place(bin, at, part);
+        let toppled = || place_pieces(bin, &proto.toppled().pieces(), at, part);
         if let Some(boxes) = settle(boxes, proto.stands(), toppled, placed, cap) {
             return Some(boxes);
         }
