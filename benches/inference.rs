@@ -7,6 +7,9 @@
 //! - `classify/900-poses-one-patch`: `scoring::classify` as `POST /classify` runs it, on 900
 //!   poses sharing one patch cut from the image (SPEC §5): the trunk once (target: ≤ 5 ms);
 //!   `…-whole` the same without scoring the poses as two halves side by side.
+//! - `classify-turns{2,4}/…`: the same at 2 and 4 test-time turns (`scoring::classify_turned`:
+//!   the patch scored at its quarter turns and the scores averaged), 900 poses and one pose,
+//!   beside `classify/1-pose`; `multigrasp-exact-turns4/640x480` the default method so.
 //! - `parts/*`: the pieces — patch extraction, trunk, head over 900 poses.
 //! - `remote/multigrasp-exact/640x480`: the default method with the network on a second
 //!   grasplab in role inference over loopback HTTP (`serve --backend`; each candidate patch one
@@ -48,6 +51,10 @@ fn bench(c: &mut Criterion) {
         g.bench_function("multigrasp-exact/640x480", |b| {
             b.iter(|| multigrasp::run(&model, &shot, &Options::default()).expect("multigrasp"))
         });
+        let turned = Options { turns: Some(4), ..Options::default() };
+        g.bench_function("multigrasp-exact-turns4/640x480", |b| {
+            b.iter(|| multigrasp::run(&model, &shot, &turned).expect("multigrasp"))
+        });
         let crop = shot.crop_at(320.0, 240.0).expect("depth");
         // What `POST /classify` runs for 900 poses that share one patch (one centre, 900 angles):
         // the trunk and the encoding side by side, then the joint part.
@@ -56,6 +63,17 @@ fn bench(c: &mut Criterion) {
             .collect();
         g.bench_function("classify/900-poses-one-patch", |b| {
             b.iter(|| scoring::classify(&model, &shot, &image_poses).expect("classify"))
+        });
+        for turns in [2, 4] {
+            g.bench_function(format!("classify-turns{turns}/900-poses-one-patch"), |b| {
+                b.iter(|| scoring::classify_turned(&model, &shot, &image_poses, turns).expect("classify"))
+            });
+            g.bench_function(format!("classify-turns{turns}/1-pose"), |b| {
+                b.iter(|| scoring::classify_turned(&model, &shot, &image_poses[..1], turns).expect("classify"))
+            });
+        }
+        g.bench_function("classify/1-pose", |b| {
+            b.iter(|| scoring::classify(&model, &shot, &image_poses[..1]).expect("classify"))
         });
         // The same in one piece (as below SPLIT_POSES poses): the trunk beside the whole
         // encoding, then the joint part over all 900 on one core.

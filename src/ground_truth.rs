@@ -504,6 +504,15 @@ impl GroundTruth {
 /// Builds the one footprint it needs, so it suits spot checks (labels, evaluation), not
 /// whole images: use [`compute`] for those.
 pub fn pose_positive(depth: &DepthImage, params: &Params, x: u32, y: u32, theta: f64) -> bool {
+    pose_positive_within(depth, params, x, y, theta, 0)
+}
+
+/// [`pose_positive`] with the centre's depth taken as the farthest reading within `margin`
+/// pixels of it (a disc): the plates must clear every surface a centre that far off could be
+/// on. A stereo sensor spreads a raised surface a few pixels beyond its edge; a centre on
+/// such a spread reading is not on the part, and with a margin it is not positive.
+/// `margin` 0 is SPEC §3 exactly.
+pub fn pose_positive_within(depth: &DepthImage, params: &Params, x: u32, y: u32, theta: f64, margin: u32) -> bool {
     if x >= depth.width || y >= depth.height {
         return false;
     }
@@ -513,7 +522,17 @@ pub fn pose_positive(depth: &DepthImage, params: &Params, x: u32, y: u32, theta:
         return false;
     }
     let z = u as f64 * depth.scale;
-    let t = threshold(z, params.gripper.epsilon, depth.scale);
+    let m = margin as i32;
+    let mut far = u;
+    for dy in -m..=m {
+        for dx in -m..=m {
+            let (qx, qy) = (x as i32 + dx, y as i32 + dy);
+            if dx * dx + dy * dy <= m * m && qx >= 0 && qy >= 0 && qx < w && qy < h {
+                far = far.max(depth.units[(qy * w + qx) as usize]);
+            }
+        }
+    }
+    let t = threshold(far as f64 * depth.scale, params.gripper.epsilon, depth.scale);
     let fp = Footprints::build(params, &[(theta.cos(), theta.sin())], z);
     let (xi, yi) = (x as i32, y as i32);
     fp.spans.iter().all(|sp| {

@@ -10,7 +10,7 @@ use rayon::prelude::*;
 
 use crate::classifier::{ClassifierError, Model, PatchPose};
 use crate::geometry::GraspPose;
-use crate::patch::{Crop, PatchError, Shot};
+use crate::patch::{Crop, INPUT_SIZE, PatchError, Shot};
 
 /// Why poses could not be scored.
 #[derive(Debug, thiserror::Error)]
@@ -43,8 +43,64 @@ pub fn patch_for(model: &Model, shot: &Shot, crop: &Crop) -> Result<Vec<f32>, Pa
     shot.patch_as(crop, &model.channels, model.depth_norm)
 }
 
-/// Success probabilities of `poses` on `shot`, in the poses' order.
+/// `patch` (flat `[C, 224, 224]`) and its `poses` turned by `k` quarter turns, as training
+/// turns them (`training/grasplab_train/model.py`, `rotate`: torch.rot90 on H, W): one turn
+/// takes pixel `(x, y)` to `(y, 223 − x)` and a direction θ to θ − π/2 (mod π).
+pub fn quarter_turn(patch: &[f32], poses: &[PatchPose], k: usize) -> (Vec<f32>, Vec<PatchPose>) {
+    let n = INPUT_SIZE;
+    let last = (n - 1) as f32;
+    let k = k % 4;
+    let mut out = vec![0.0f32; patch.len()];
+    for (src, dst) in patch.chunks_exact(n * n).zip(out.chunks_exact_mut(n * n)) {
+        for i in 0..n {
+            let row = &mut dst[i * n..(i + 1) * n];
+            for (j, o) in row.iter_mut().enumerate() {
+                *o = match k {
+                    0 => src[i * n + j],
+                    1 => src[j * n + (n - 1 - i)],
+                    2 => src[(n - 1 - i) * n + (n - 1 - j)],
+                    _ => src[(n - 1 - j) * n + i],
+                };
+            }
+        }
+    }
+    let turned = poses
+        .iter()
+        .map(|&(x, y, t)| {
+            let (mut x, mut y, mut t) = (x, y, t);
+            for _ in 0..k {
+                (x, y) = (y, last - x);
+                t -= std::f32::consts::FRAC_PI_2;
+            }
+            (x, y, t.rem_euclid(std::f32::consts::PI))
+        })
+        .collect();
+    (out, turned)
+}
+
+/// The quarter turns a model with `turns` test-time turns scores each patch at: the patch
+/// alone, it and its half turn, or all four.
+fn turns_of(turns: usize) -> &'static [usize] {
+    match turns {
+        0 | 1 => &[0],
+        2 | 3 => &[0, 2],
+        _ => &[0, 1, 2, 3],
+    }
+}
+
+/// Success probabilities of `poses` on `shot`, in the poses' order; with the model's test-time
+/// turns ([`Model::turns`]) the mean over the patch's turns.
 pub fn classify(model: &Model, shot: &Shot, poses: &[GraspPose]) -> Result<Vec<f32>, ScoringError> {
+    classify_turned(model, shot, poses, model.turns)
+}
+
+/// [`classify`] at `turns` test-time turns (1, 2 or 4) instead of the model's.
+pub fn classify_turned(
+    model: &Model,
+    shot: &Shot,
+    poses: &[GraspPose],
+    turns: usize,
+) -> Result<Vec<f32>, ScoringError> {
     // Group poses by their exact crop: the same centre (at any angles) gives the same patch.
     let mut groups: BTreeMap<[u64; 3], (Crop, Vec<usize>)> = BTreeMap::new();
     for (i, p) in poses.iter().enumerate() {
@@ -57,24 +113,20 @@ pub fn classify(model: &Model, shot: &Shot, poses: &[GraspPose]) -> Result<Vec<f
         .par_iter()
         .map(|(crop, members)| {
             let local = patch_poses(crop, members.iter().map(|&i| &poses[i]));
-            // Cutting the patch and running the trunk is independent of encoding the poses
-            // (SPEC §6): on an idle second core they overlap, most of one patch's latency. Many
-            // poses are encoded and scored in two halves, so the joint part, which needs the
-            // trunk, also runs on both cores.
-            let halves: Vec<&[PatchPose]> = if local.len() >= SPLIT_POSES && model.is_local() {
-                let (a, b) = local.split_at(local.len() / 2);
-                vec![a, b]
-            } else {
-                vec![&local[..]]
-            };
-            let (features, encoded) = rayon::join(
-                || -> Result<_, ScoringError> { Ok(model.features(&patch_for(model, shot, crop)?)?) },
-                || halves.par_iter().map(|h| model.encode(h)).collect::<Result<Vec<_>, _>>(),
-            );
-            let features = features?;
-            let scores: Vec<Vec<f32>> =
-                encoded?.par_iter().map(|e| model.score_encoded(&features, e)).collect::<Result<_, _>>()?;
-            Ok(scores.concat())
+            let turns = turns_of(turns);
+            if turns.len() == 1 {
+                return score_patch(model, || patch_for(model, shot, crop), &local);
+            }
+            let patch = patch_for(model, shot, crop)?;
+            let each: Vec<Vec<f32>> = turns
+                .par_iter()
+                .map(|&k| {
+                    let (p, q) = quarter_turn(&patch, &local, k);
+                    score_patch(model, || Ok(p), &q)
+                })
+                .collect::<Result<_, _>>()?;
+            let n = each.len() as f32;
+            Ok((0..local.len()).map(|i| each.iter().map(|s| s[i]).sum::<f32>() / n).collect())
         })
         .collect();
     let mut scores = vec![0.0f32; poses.len()];
@@ -84,4 +136,71 @@ pub fn classify(model: &Model, shot: &Shot, poses: &[GraspPose]) -> Result<Vec<f
         }
     }
     Ok(scores)
+}
+
+/// Scores of `local` (patch coordinates) on the patch `cut` gives. Cutting the patch and
+/// running the trunk is independent of encoding the poses (SPEC §6): on an idle second core they
+/// overlap, most of one patch's latency. Many poses are encoded and scored in two halves, so the
+/// joint part, which needs the trunk, also runs on both cores.
+fn score_patch(
+    model: &Model,
+    cut: impl FnOnce() -> Result<Vec<f32>, PatchError> + Send,
+    local: &[PatchPose],
+) -> Result<Vec<f32>, ScoringError> {
+    let halves: Vec<&[PatchPose]> = if local.len() >= SPLIT_POSES && model.is_local() {
+        let (a, b) = local.split_at(local.len() / 2);
+        vec![a, b]
+    } else {
+        vec![local]
+    };
+    let (features, encoded) = rayon::join(
+        || -> Result<_, ScoringError> { Ok(model.features(&cut()?)?) },
+        || halves.par_iter().map(|h| model.encode(h)).collect::<Result<Vec<_>, _>>(),
+    );
+    let features = features?;
+    let scores: Vec<Vec<f32>> =
+        encoded?.par_iter().map(|e| model.score_encoded(&features, e)).collect::<Result<_, _>>()?;
+    Ok(scores.concat())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_quarter_turn_moves_each_pixel_and_pose_together_and_four_are_none() {
+        let n = INPUT_SIZE;
+        // Two channels, each pixel its own value.
+        let patch: Vec<f32> = (0..2 * n * n).map(|i| i as f32).collect();
+        let poses = [(30.0, 50.0, 0.3), (200.0, 7.0, 3.0)];
+        for k in 1..4 {
+            let (p, q) = quarter_turn(&patch, &poses, k);
+            for (&(x, y, t), &(x2, y2, t2)) in poses.iter().zip(&q) {
+                for c in 0..2 {
+                    // The pixel under the pose before the turn is the one under it after.
+                    let before = patch[c * n * n + y as usize * n + x as usize];
+                    let after = p[c * n * n + y2 as usize * n + x2 as usize];
+                    assert_eq!(before, after, "turn {k}, pose ({x}, {y}), channel {c}");
+                }
+                let want = (t - k as f32 * std::f32::consts::FRAC_PI_2).rem_euclid(std::f32::consts::PI);
+                assert!((t2 - want).abs() < 1e-5 && (0.0..std::f32::consts::PI).contains(&t2), "turn {k}: θ {t2}");
+            }
+            assert_ne!(p, patch, "turn {k} changed nothing");
+        }
+        // One turn: (x, y) → (y, 223 − x), as training's rotate.
+        let (_, q) = quarter_turn(&patch, &poses, 1);
+        assert_eq!((q[0].0, q[0].1), (50.0, 193.0));
+        // Four single turns are the patch again.
+        let (mut p, mut q) = (patch.clone(), poses.to_vec());
+        for _ in 0..4 {
+            (p, q) = quarter_turn(&p, &q, 1);
+        }
+        assert_eq!(p, patch);
+        for (a, b) in q.iter().zip(&poses) {
+            assert!((a.0 - b.0).abs() < 1e-4 && (a.1 - b.1).abs() < 1e-4 && (a.2 - b.2).abs() < 1e-4);
+        }
+        assert_eq!(turns_of(1), &[0]);
+        assert_eq!(turns_of(2), &[0, 2]);
+        assert_eq!(turns_of(4), &[0, 1, 2, 3]);
+    }
 }

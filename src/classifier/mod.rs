@@ -51,6 +51,10 @@ pub const EMBEDDED: &[Embedded] = &[
     },
 ];
 
+/// The test-time turn counts a model may be scored with ([`Model::turns`]): the patch alone,
+/// it and its half turn, or all four quarter turns.
+pub const TURN_COUNTS: [usize; 3] = [1, 2, 4];
+
 /// Where a model's files came from.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Source {
@@ -221,6 +225,11 @@ pub struct Model {
     pub depth_norm: DepthNorm,
     /// Where its files came from.
     pub source: Source,
+    /// Quarter turns each patch is scored at, the scores averaged (the card's `test_time_turns`;
+    /// 1, the patch as cut, when the card does not say). The network was trained on patches
+    /// turned by k·π/2 with their poses (`training/`), so each turn is another view of the same
+    /// grasp; `scoring` averages them.
+    pub turns: usize,
     engine: Engine,
 }
 
@@ -235,8 +244,8 @@ impl std::fmt::Debug for Model {
     }
 }
 
-/// What a card says: its JSON, channels and depth normalisation.
-type CardInfo = (serde_json::Value, Vec<Channel>, DepthNorm);
+/// What a card says: its JSON, channels, depth normalisation and test-time turns.
+type CardInfo = (serde_json::Value, Vec<Channel>, DepthNorm, usize);
 
 /// A card's JSON, channels and depth normalisation; `card_path` names it in errors.
 fn parse_card(text: &[u8], card_path: &Path) -> Result<CardInfo, ClassifierError> {
@@ -258,7 +267,14 @@ fn parse_card(text: &[u8], card_path: &Path) -> Result<CardInfo, ClassifierError
         Some(n) => DepthNorm::from_name(n)
             .ok_or_else(|| card_err(format!("depth_normalisation {n:?} must be min-max or relative-40mm")))?,
     };
-    Ok((card, channels, depth_norm))
+    let turns = match card.get("test_time_turns") {
+        None => 1,
+        Some(v) => match v.as_u64() {
+            Some(t) if TURN_COUNTS.contains(&(t as usize)) => t as usize,
+            _ => return Err(card_err(format!("test_time_turns {v} must be one of {TURN_COUNTS:?}"))),
+        },
+    };
+    Ok((card, channels, depth_norm, turns))
 }
 
 impl Model {
@@ -268,7 +284,7 @@ impl Model {
         let card_path = onnx.with_extension("json");
         let text = std::fs::read(&card_path)
             .map_err(|e| ClassifierError::Card { path: card_path.clone(), detail: e.to_string() })?;
-        let (card, channels, depth_norm) = parse_card(&text, &card_path)?;
+        let (card, channels, depth_norm, turns) = parse_card(&text, &card_path)?;
         let bytes =
             std::fs::read(onnx).map_err(|e| ClassifierError::Load { name: name.clone(), detail: e.to_string() })?;
         let plans = onnx::Plans::load(&bytes, channels.len())
@@ -278,6 +294,7 @@ impl Model {
             card,
             channels,
             depth_norm,
+            turns,
             source: Source::Path(onnx.to_path_buf()),
             engine: Engine::Local(Box::new(plans)),
         })
@@ -285,7 +302,8 @@ impl Model {
 
     /// Builds a compiled-in model's plans.
     pub fn embedded(e: &Embedded) -> Result<Self, ClassifierError> {
-        let (card, channels, depth_norm) = parse_card(e.card, Path::new(&format!("(embedded) {}.json", e.name)))?;
+        let (card, channels, depth_norm, turns) =
+            parse_card(e.card, Path::new(&format!("(embedded) {}.json", e.name)))?;
         let plans = onnx::Plans::load(e.onnx, channels.len())
             .map_err(|detail| ClassifierError::Load { name: e.name.to_string(), detail })?;
         Ok(Self {
@@ -293,6 +311,7 @@ impl Model {
             card,
             channels,
             depth_norm,
+            turns,
             source: Source::Embedded,
             engine: Engine::Local(Box::new(plans)),
         })
@@ -306,6 +325,7 @@ impl Model {
             card: self.card.clone(),
             channels: self.channels.clone(),
             depth_norm: self.depth_norm,
+            turns: self.turns,
             source: self.source.clone(),
             engine: Engine::Remote(remote),
         }
@@ -318,8 +338,8 @@ impl Model {
         source: Source,
         remote: Arc<dyn Remote>,
     ) -> Result<Self, ClassifierError> {
-        let (card, channels, depth_norm) = parse_card(card, Path::new(&format!("{name}.json")))?;
-        Ok(Self { name: name.to_string(), card, channels, depth_norm, source, engine: Engine::Remote(remote) })
+        let (card, channels, depth_norm, turns) = parse_card(card, Path::new(&format!("{name}.json")))?;
+        Ok(Self { name: name.to_string(), card, channels, depth_norm, turns, source, engine: Engine::Remote(remote) })
     }
 
     /// Where the network runs when not here: the remote server's location.

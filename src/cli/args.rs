@@ -84,13 +84,30 @@ pub struct ModelsArgs {
     /// the models compiled into the binary, by name.
     #[arg(long, env = "GRASPLAB_MODELS")]
     pub models: Option<PathBuf>,
+    /// Score each patch at this many quarter turns and average (1, 2 or 4; default: the
+    /// model card's `test_time_turns`, else 1).
+    #[arg(long, value_parser = parse_turns)]
+    pub turns: Option<usize>,
+}
+
+/// A `--turns` value: one of [`grasplab::classifier::TURN_COUNTS`].
+fn parse_turns(s: &str) -> Result<usize, String> {
+    let counts = grasplab::classifier::TURN_COUNTS;
+    match s.parse::<usize>() {
+        Ok(t) if counts.contains(&t) => Ok(t),
+        _ => Err(format!("{s:?} is not one of {counts:?}")),
+    }
 }
 
 impl ModelsArgs {
     /// Loads the model `name`: `MODELS/NAME.onnx` with its card if the folder has it, else the
     /// compiled-in one.
     pub fn load(&self, name: &str) -> Result<Model, CliError> {
-        Registry::one(self.models.as_deref(), name).plain()
+        let mut model = Registry::one(self.models.as_deref(), name).plain()?;
+        if let Some(t) = self.turns {
+            model.turns = t;
+        }
+        Ok(model)
     }
 }
 

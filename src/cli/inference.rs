@@ -64,6 +64,10 @@ pub struct MultigraspArgs {
     /// share of a plate's pixels that may lack a reading (default 0.3).
     #[arg(long, value_parser = parse_holes)]
     holes: Option<HolePolicy>,
+    /// The exact method's edge margin in pixels: poses that stay positive with the centre's
+    /// depth taken as the farthest within it come first (0: by robustness alone).
+    #[arg(long, default_value_t = multigrasp::DEFAULT_EDGE_MARGIN_PX)]
+    edge_margin: u32,
     /// Principal point x in pixels (default: the image centre).
     #[arg(long)]
     cx: Option<f64>,
@@ -125,6 +129,7 @@ impl MultigraspArgs {
             holes,
             cx: self.cx,
             cy: self.cy,
+            edge_margin: self.edge_margin,
             ..Options::default()
         };
         opts.validate(width, height).map_err(|e| CliError::msg(format!("--{}: {e}", e.field.replace('_', "-"))))

@@ -199,7 +199,7 @@ fn detectors() -> Vec<(String, Detector)> {
         ("ground truth on sensor depth (baseline)".into(), Detector::GroundTruthOnSensor),
         ("thesis (SPEC §8, threshold 0.5)".into(), Detector::Multigrasp(thesis)),
         (
-            "exact (default): rank network × robustness, holes share ≤ 0.3".into(),
+            "exact (default): rank network × robustness, holes share ≤ 0.3, edge margin 2 px".into(),
             Detector::Multigrasp(exact(Ranking::Product, default)),
         ),
         ("exact, rank network, holes share ≤ 0.3".into(), Detector::Multigrasp(exact(Ranking::Network, default))),
@@ -207,6 +207,10 @@ fn detectors() -> Vec<(String, Detector)> {
         ("exact, holes free".into(), Detector::Multigrasp(exact(Ranking::Product, HolePolicy::Free))),
         ("exact, holes unknown".into(), Detector::Multigrasp(exact(Ranking::Product, HolePolicy::Unknown))),
         ("exact, holes share ≤ 0.15".into(), Detector::Multigrasp(exact(Ranking::Product, HolePolicy::Share(0.15)))),
+        (
+            "exact, no edge margin".into(),
+            Detector::Multigrasp(multigrasp::Options { edge_margin: 0, ..exact(Ranking::Product, default) }),
+        ),
     ]
 }
 

@@ -10,8 +10,10 @@
 //!    Each pixel keeps its most robust angle.
 //! 3. Poses are taken in rounds over the graspable parts (connected regions of the mask): each
 //!    round the most robust pose left of every part, with non-maximum suppression, until a few
-//!    times `top_k` are taken. The network scores each on a patch sized and centred on it — the
-//!    score `/classify` gives (SPEC §9).
+//!    times `top_k` are taken. First only poses that stay positive with the centre's depth
+//!    taken as the farthest within the edge margin (`Options::edge_margin`), then the rest.
+//!    The network scores each on a patch sized and centred on it — the score `/classify`
+//!    gives (SPEC §9).
 //! 4. They are ranked round by round ([`Ranking`] within a round), so the best grasps come from
 //!    different parts; `mod.rs` suppresses, truncates and explains.
 
@@ -72,7 +74,7 @@ pub(super) fn run(
     let limit = top_k.saturating_mul(CANDIDATES_PER_GRASP);
     let candidates = candidates(&truth, shot, gt, opts, limit);
     let poses: Vec<GraspPose> = candidates.iter().map(|c| c.pose).collect();
-    let scores = scoring::classify(model, shot, &poses)?;
+    let scores = scoring::classify_turned(model, shot, &poses, opts.turns.unwrap_or(model.turns))?;
     let found = candidates
         .iter()
         .zip(&scores)
@@ -175,36 +177,47 @@ fn candidates(
     }
     let mut nms = Suppressor::new(opts.nms_deg.unwrap_or(DEFAULT_NMS_DEG));
     let mut kept: Vec<Candidate> = Vec::new();
-    let mut next = vec![0usize; parts];
     let mut round = 0;
-    while kept.len() < limit {
-        let mut took = false;
-        for &part in &order {
-            // The part's most robust pose that no kept pose suppresses.
-            while let Some(&(r, i, j)) = by_part[part].get(next[part]) {
-                next[part] += 1;
-                let pose = GraspPose::new((i as i64 % w) as f64, (i as i64 / w) as f64, truth.angles[j as usize]);
-                // A bounded hole share is checked on the poses about to be taken only.
-                if let HolePolicy::Share(_) = opts.holes {
-                    let holes = ground_truth::check_pose(shot.depth, gt, pose.x, pose.y, pose.theta).holes;
-                    if !opts.holes.allows(holes) {
+    // Two tiers: first the poses that stay positive with the centre's depth taken as the
+    // farthest within the edge margin (off a stereo sensor's spread edges), then the rest, so
+    // thin parts keep their grasps after the sure ones.
+    let margin = opts.edge_margin;
+    let tiers: &[u32] = if margin > 0 { &[margin, 0] } else { &[0] };
+    for &tier in tiers {
+        let mut next = vec![0usize; parts];
+        while kept.len() < limit {
+            let mut took = false;
+            for &part in &order {
+                // The part's most robust pose that no kept pose suppresses.
+                while let Some(&(r, i, j)) = by_part[part].get(next[part]) {
+                    next[part] += 1;
+                    let pose = GraspPose::new((i as i64 % w) as f64, (i as i64 / w) as f64, truth.angles[j as usize]);
+                    // A bounded hole share is checked on the poses about to be taken only.
+                    if let HolePolicy::Share(_) = opts.holes {
+                        let holes = ground_truth::check_pose(shot.depth, gt, pose.x, pose.y, pose.theta).holes;
+                        if !opts.holes.allows(holes) {
+                            continue;
+                        }
+                    }
+                    let (px, py) = (pose.x as u32, pose.y as u32);
+                    if tier > 0 && !ground_truth::pose_positive_within(shot.depth, gt, px, py, pose.theta, tier) {
                         continue;
                     }
+                    if nms.admit(pose, opts.nms_px.unwrap_or_else(|| plate_px(shot, pose.x, pose.y))) {
+                        kept.push(Candidate { pose, robustness: r, round });
+                        took = true;
+                        break;
+                    }
                 }
-                if nms.admit(pose, opts.nms_px.unwrap_or_else(|| plate_px(shot, pose.x, pose.y))) {
-                    kept.push(Candidate { pose, robustness: r, round });
-                    took = true;
+                if kept.len() >= limit {
                     break;
                 }
             }
-            if kept.len() >= limit {
+            if !took {
                 break;
             }
+            round += 1;
         }
-        if !took {
-            break;
-        }
-        round += 1;
     }
     kept
 }

@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 pub use exact::Ranking;
 pub use thesis::{ANGLES, GRID_POSITIONS, MAX_STEP_PX, ParamError, Params, crops, grid_poses, patches, roi_centres};
 
-use crate::classifier::Model;
+use crate::classifier::{Model, TURN_COUNTS};
 use crate::geometry::{GraspPose, angle_diff};
 use crate::ground_truth::{self, GroundTruthError, Holes, PlateCheck};
 
@@ -103,6 +103,16 @@ pub const DEFAULT_NMS_DEG: f64 = 30.0;
 /// scenes; a bounded share keeps both (9 of 10 on objects, coverage 0.60).
 pub const DEFAULT_HOLES: HolePolicy = HolePolicy::Share(0.3);
 
+/// The exact method's edge margin unless told otherwise, in pixels: poses that stay positive
+/// with their centre's depth taken as the farthest reading within this distance
+/// (`ground_truth::pose_positive_within`) are taken before the rest. A stereo sensor spreads a
+/// raised surface beyond its edge; a centre on the spread is on nothing. Chosen on synth's
+/// matching sensor (its 54 evaluation worlds, Depth-IR): P@1 0.78 → 0.83 and P@10 0.55 → 0.58
+/// at 2 px, 0.78 / 0.59 at 3 (docs/history.md, "An edge margin").
+pub const DEFAULT_EDGE_MARGIN_PX: u32 = 2;
+/// The widest edge margin a request may ask for, in pixels.
+pub const MAX_EDGE_MARGIN_PX: u32 = 8;
+
 /// What a detection request asks for. `None` takes the method's default.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Options {
@@ -129,6 +139,12 @@ pub struct Options {
     pub cy: Option<f64>,
     /// How the exact method ranks its candidates.
     pub ranking: Ranking,
+    /// Test-time turns of the network's scores (`scoring::classify_turned`; default the
+    /// model's). The thesis method scores its grid as SPEC §8 does, unturned.
+    pub turns: Option<usize>,
+    /// The exact method's edge margin in pixels ([`DEFAULT_EDGE_MARGIN_PX`]; 0 takes poses by
+    /// robustness alone).
+    pub edge_margin: u32,
 }
 
 impl Default for Options {
@@ -144,6 +160,8 @@ impl Default for Options {
             cx: None,
             cy: None,
             ranking: Ranking::default(),
+            turns: None,
+            edge_margin: DEFAULT_EDGE_MARGIN_PX,
         }
     }
 }
@@ -178,6 +196,23 @@ impl Options {
             && !(0.0..=1.0).contains(&s)
         {
             return bad("threshold", format!("threshold must be in [0, 1], got {s}"));
+        }
+        if self.edge_margin > MAX_EDGE_MARGIN_PX {
+            return bad(
+                "edge_margin",
+                format!("edge_margin must be from 0 to {MAX_EDGE_MARGIN_PX} pixels, got {}", self.edge_margin),
+            );
+        }
+        if let Some(t) = self.turns {
+            if !TURN_COUNTS.contains(&t) {
+                return bad("turns", format!("turns must be one of {TURN_COUNTS:?}, got {t}"));
+            }
+            if t > 1 && self.method == Method::Thesis {
+                return bad(
+                    "turns",
+                    "the thesis method scores its grid unturned (SPEC §8); turns needs method exact".into(),
+                );
+            }
         }
         for (field, v, extent) in [("cx", self.cx, width), ("cy", self.cy, height)] {
             if let Some(v) = v

@@ -36,8 +36,19 @@ struct Fields {
     detect: SceneMultigrasp,
 }
 
+/// A request's `turns`, checked: one of [`classifier::TURN_COUNTS`].
+pub(super) fn turns(t: Option<f64>) -> Result<Option<usize>, AppError> {
+    match t {
+        None => Ok(None),
+        Some(t) if t.fract() == 0.0 && classifier::TURN_COUNTS.contains(&(t as usize)) => Ok(Some(t as usize)),
+        Some(t) => {
+            Err(AppError::invalid("turns", format!("turns must be one of {:?}, got {t}", classifier::TURN_COUNTS)))
+        }
+    }
+}
+
 /// The multipart fields `/classify` takes.
-const CLASSIFY_FIELDS: &[&str] = &["depth", "ir", "poses", "model", "depth_scale", "fx"];
+const CLASSIFY_FIELDS: &[&str] = &["depth", "ir", "poses", "model", "depth_scale", "fx", "turns"];
 /// The multipart fields `/multigrasp` takes.
 const MULTIGRASP_FIELDS: &[&str] = &[
     "depth",
@@ -56,6 +67,8 @@ const MULTIGRASP_FIELDS: &[&str] = &[
     "holes",
     "cx",
     "cy",
+    "turns",
+    "edge_margin",
 ];
 
 async fn read_fields(mut multipart: Multipart, allowed: &[&str]) -> Result<Fields, AppError> {
@@ -85,6 +98,8 @@ async fn read_fields(mut multipart: Multipart, allowed: &[&str]) -> Result<Field
             "nms_deg" => d.nms_deg = Some(number("nms_deg", &bytes)?),
             "cx" => d.cx = Some(number("cx", &bytes)?),
             "cy" => d.cy = Some(number("cy", &bytes)?),
+            "turns" => d.turns = Some(number("turns", &bytes)?),
+            "edge_margin" => d.edge_margin = Some(number("edge_margin", &bytes)?),
             "method" => d.method = Some(text("method", &bytes)?.trim().to_string()),
             "holes" => d.holes = Some(text("holes", &bytes)?.trim().to_string()),
             "reevaluate" => {
@@ -124,6 +139,17 @@ pub(super) fn options(d: &SceneMultigrasp, width: u32, height: u32) -> Result<Op
         k => k.map(|k| k as usize),
     };
     let params = Params::from_numbers(d.threshold, d.stride, d.padding, d.reevaluate)?;
+    // Its range is the library's check; only wholeness is the request's.
+    let edge_margin = match d.edge_margin {
+        None => multigrasp::DEFAULT_EDGE_MARGIN_PX,
+        Some(m) if m.fract() == 0.0 && (0.0..=f64::from(u32::MAX)).contains(&m) => m as u32,
+        Some(m) => {
+            return Err(AppError::invalid(
+                "edge_margin",
+                format!("edge_margin must be a whole number of pixels, got {m}"),
+            ));
+        }
+    };
     let opts = Options {
         method,
         params,
@@ -134,6 +160,8 @@ pub(super) fn options(d: &SceneMultigrasp, width: u32, height: u32) -> Result<Op
         holes,
         cx: d.cx,
         cy: d.cy,
+        turns: turns(d.turns)?,
+        edge_margin,
         ..Options::default()
     };
     Ok(opts.validate(width, height)?)
@@ -174,11 +202,18 @@ impl Images {
         Ok(())
     }
 
-    /// Parses the request poses against the image and answers their scores.
-    fn classify(&self, m: &Model, poses: &str, max_poses: usize) -> Result<Json<Scores>, AppError> {
+    /// Parses the request poses against the image and answers their scores, at `turns`
+    /// test-time turns (the model's when `None`).
+    fn classify(
+        &self,
+        m: &Model,
+        poses: &str,
+        max_poses: usize,
+        turns: Option<usize>,
+    ) -> Result<Json<Scores>, AppError> {
         let poses = crate::poses::parse_request_poses(poses, self.depth.width, self.depth.height, max_poses)
             .map_err(|e| AppError::invalid(&e.field, e.to_string()))?;
-        let scores = crate::scoring::classify(m, &self.shot(), &poses)?;
+        let scores = crate::scoring::classify_turned(m, &self.shot(), &poses, turns.unwrap_or(m.turns))?;
         Ok(Json(Scores::new(&m.name, &poses, &scores)))
     }
 }
@@ -197,15 +232,17 @@ fn decode(f: &Fields, limits: Limits, needs_ir: bool) -> Result<Images, AppError
     Ok(Images { depth, ir, fx })
 }
 
-/// `POST /classify` (multipart: `depth`, `ir`, `poses`; optional `model`, `depth_scale`, `fx`).
+/// `POST /classify` (multipart: `depth`, `ir`, `poses`; optional `model`, `depth_scale`, `fx`,
+/// `turns`).
 pub async fn classify(State(state): State<AppState>, multipart: Multipart) -> Result<Json<Scores>, AppError> {
     let f = read_fields(multipart, CLASSIFY_FIELDS).await?;
     let m = model(&state, f.detect.model.as_deref())?;
+    let turns = turns(f.detect.turns)?;
     let poses_text = f.poses.clone().ok_or_else(|| {
         AppError::invalid("poses", "the field poses (JSON [{\"x\", \"y\", \"theta\"}] in pixels, radians) is required")
     })?;
     let (limits, max_poses) = (state.config().limits, state.config().max_poses);
-    state.inference(move || decode(&f, limits, m.needs_ir())?.classify(&m, &poses_text, max_poses)).await?
+    state.inference(move || decode(&f, limits, m.needs_ir())?.classify(&m, &poses_text, max_poses, turns)).await?
 }
 
 /// Query of `/multigrasp`.
@@ -247,7 +284,7 @@ fn multigrasp_reply(
 }
 
 /// `POST /multigrasp` (multipart: `depth`, `ir`; optional `model`, `method`, `top_k`, `nms_px`,
-/// `nms_deg`, `holes`, `cx`, `cy`, `threshold`, `stride`, `padding`, `reevaluate`,
+/// `nms_deg`, `holes`, `cx`, `cy`, `turns`, `edge_margin`, `threshold`, `stride`, `padding`, `reevaluate`,
 /// `depth_scale`, `fx`; `?format=png` or `Accept: image/png` for the image).
 pub async fn multigrasp(
     State(state): State<AppState>,
@@ -284,13 +321,14 @@ pub async fn scene_classify(
 ) -> Result<Json<Scores>, AppError> {
     let Json(req) = body?;
     let m = model(&state, req.model.as_deref())?;
+    let turns = turns(req.turns)?;
     let max_poses = state.config().max_poses;
     let store = state.try_store()?.clone();
     state
         .inference(move || {
             let img = scene_images(&store, id)?;
             img.require_ir(&m, id)?;
-            img.classify(&m, &req.poses.to_string(), max_poses)
+            img.classify(&m, &req.poses.to_string(), max_poses, turns)
         })
         .await?
 }

@@ -79,7 +79,7 @@ fn app_document() -> Value {
     let frame =
         [("depth", "binary"), ("ir", "binary"), ("model", "string"), ("depth_scale", "number"), ("fx", "number")];
     let mut classify_fields = frame.to_vec();
-    classify_fields.push(("poses", "string"));
+    classify_fields.extend([("poses", "string"), ("turns", "integer")]);
     let mut mg_fields = frame.to_vec();
     mg_fields.extend([
         ("method", "string"),
@@ -93,6 +93,8 @@ fn app_document() -> Value {
         ("stride", "number"),
         ("padding", "number"),
         ("reevaluate", "boolean"),
+        ("turns", "integer"),
+        ("edge_margin", "integer"),
     ]);
     let mg_query = json!({"parameters": [{"name": "format", "in": "query", "required": false, "schema": {"enum": ["json", "png"]}}]});
     let mg_ok = json!({"description": "grasps, or with ?format=png the drawn image", "content": {

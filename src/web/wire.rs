@@ -165,6 +165,9 @@ pub struct SceneClassify {
     /// `[{"x", "y", "theta"}]` in image pixels and radians; kept as JSON so that the pose parser
     /// names the pose and member that is wrong.
     pub poses: serde_json::Value,
+    /// Test-time turns: 1, 2 or 4 (default the model card's, else 1).
+    #[serde(default)]
+    pub turns: Option<f64>,
 }
 
 /// The answer of `/classify` and `/api/scenes/{id}/classify`: `{model, scores}` (also what
@@ -243,6 +246,12 @@ pub struct SceneMultigrasp {
     /// Principal point y in pixels (default the image centre).
     #[serde(default)]
     pub cy: Option<f64>,
+    /// Test-time turns of the exact method's scores: 1, 2 or 4 (default the model card's).
+    #[serde(default)]
+    pub turns: Option<f64>,
+    /// The exact method's edge margin in whole pixels, 0 to 8 (default 2).
+    #[serde(default)]
+    pub edge_margin: Option<f64>,
 }
 
 /// The JSON answer of `/multigrasp` and `/api/scenes/{id}/multigrasp` (also what

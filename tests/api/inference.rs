@@ -8,7 +8,7 @@ use grasplab::gripper::Gripper;
 use grasplab::imaging::{IrImage, png_gray8};
 use grasplab::multigrasp::{self, Method, Options};
 use grasplab::patch::Shot;
-use grasplab::scoring::patch_for;
+use grasplab::scoring::{classify_turned, patch_for};
 use grasplab::synth::{SynthParams, SynthScene, render};
 use serde_json::{Value, json};
 
@@ -127,12 +127,29 @@ async fn classify_scores_equal_the_onnx_on_the_spec_patch() {
         .await;
     let id = up.json()["id"].as_i64().unwrap();
     let body: Vec<Value> = poses.iter().map(|p| json!({"x": p.x, "y": p.y, "theta": p.theta})).collect();
-    let r = server.json("POST", &format!("/api/scenes/{id}/classify"), &json!({"poses": body})).await;
+    let r = server.json("POST", &format!("/api/scenes/{id}/classify"), &json!({"poses": body.clone()})).await;
     assert_eq!(r.status, StatusCode::OK, "{}", String::from_utf8_lossy(&r.body));
     let stored = r.json();
     for (a, b) in stored["scores"].as_array().unwrap().iter().zip(scores) {
         assert!((a["score"].as_f64().unwrap() - b["score"].as_f64().unwrap()).abs() < 1e-6);
     }
+
+    // With test-time turns, both forms give the library's turned scores.
+    let turned = classify_turned(&m, &frame, &poses, 4).unwrap();
+    parts.push(("turns", b"4".to_vec()));
+    let r = post(&server, "/classify", &parts).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", String::from_utf8_lossy(&r.body));
+    let r2 = server.json("POST", &format!("/api/scenes/{id}/classify"), &json!({"poses": body, "turns": 4})).await;
+    assert_eq!(r2.status, StatusCode::OK, "{}", String::from_utf8_lossy(&r2.body));
+    let mut moved = 0;
+    for v in [r.json(), r2.json()] {
+        for ((got, &want), plain) in v["scores"].as_array().unwrap().iter().zip(&turned).zip(scores) {
+            let got = got["score"].as_f64().unwrap();
+            assert!((got - want as f64).abs() < 1e-5, "served {got}, library {want}");
+            moved += usize::from((got - plain["score"].as_f64().unwrap()).abs() > 1e-3);
+        }
+    }
+    assert!(moved > 0, "turns changed no score");
 }
 
 #[tokio::test]
@@ -186,6 +203,20 @@ async fn multigrasp_answers_json_and_png() {
     let scores = post(&server, "/classify", &parts).await.json();
     for (g, c) in got.iter().zip(scores["scores"].as_array().unwrap()) {
         assert_eq!(g["score"], c["score"], "one score per pose: {g} vs {c}");
+    }
+    // With test-time turns, too: each grasp's score is /classify's at the same turns.
+    let mut parts = frame_parts(&s);
+    parts.push(("turns", b"2".to_vec()));
+    let turned = post(&server, "/multigrasp", &parts).await;
+    assert_eq!(turned.status, StatusCode::OK, "{}", String::from_utf8_lossy(&turned.body));
+    let turned = turned.json()["grasps"].as_array().unwrap().clone();
+    assert!(!turned.is_empty());
+    let poses: Vec<Value> = turned.iter().map(|g| json!({"x": g["x"], "y": g["y"], "theta": g["theta"]})).collect();
+    parts.retain(|(n, _)| *n != "turns");
+    parts.extend([("poses", Value::from(poses).to_string().into_bytes()), ("turns", b"2".to_vec())]);
+    let scores = post(&server, "/classify", &parts).await.json();
+    for (g, c) in turned.iter().zip(scores["scores"].as_array().unwrap()) {
+        assert_eq!(g["score"], c["score"], "turned: {g} vs {c}");
     }
 
     let r = post(&server, "/multigrasp?format=png", &frame_parts(&s)).await;
@@ -245,6 +276,8 @@ async fn bad_inference_input_names_the_field() {
         (with(&[("poses", good_poses.clone()), ("model", b"grasp-rgb".to_vec())], &[]), "model"),
         (with(&[("poses", good_poses.clone()), ("fx", b"-3".to_vec())], &["fx"]), "fx"),
         (with(&[("poses", good_poses.clone()), ("colour", b"red".to_vec())], &[]), "multipart"),
+        (with(&[("poses", good_poses.clone()), ("turns", b"3".to_vec())], &[]), "turns"),
+        (with(&[("poses", good_poses.clone()), ("turns", b"two".to_vec())], &[]), "turns"),
     ];
     for (parts, field) in cases {
         let p = post(&server, "/classify", &parts).await.problem(422);
@@ -265,10 +298,18 @@ async fn bad_inference_input_names_the_field() {
         (("holes", b"1.5".to_vec()), "holes"),
         (("cx", b"160".to_vec()), "cx"),
         (("cy", b"-0.5".to_vec()), "cy"),
+        (("turns", b"8".to_vec()), "turns"),
+        (("edge_margin", b"9".to_vec()), "edge_margin"),
+        (("edge_margin", b"1.5".to_vec()), "edge_margin"),
     ] {
         let p = post(&server, "/multigrasp", &with(&[extra], &[])).await.problem(422);
         assert_eq!(p["field"], field, "{p}");
     }
+    // The thesis method scores its grid unturned (SPEC §8).
+    let thesis_turned = with(&[("method", b"thesis".to_vec()), ("turns", b"4".to_vec())], &[]);
+    let p = post(&server, "/multigrasp", &thesis_turned).await.problem(422);
+    assert_eq!(p["field"], "turns", "{p}");
+    assert!(p["detail"].as_str().unwrap().contains("thesis"), "{p}");
     let p = post(&server, "/multigrasp?format=gif", &frame_parts(&s)).await.problem(422);
     assert_eq!(p["field"], "format");
     server.json("POST", "/api/scenes/999/classify", &json!({"poses": []})).await.problem(404);

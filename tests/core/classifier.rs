@@ -10,7 +10,7 @@ use grasplab::gripper::Gripper;
 use grasplab::multigrasp::{self, Method, Options, Params};
 use grasplab::patch::Shot;
 use grasplab::rng::Rng;
-use grasplab::scoring::{classify, patch_for};
+use grasplab::scoring::{classify, classify_turned, patch_for, patch_poses, quarter_turn};
 use grasplab::synth::{SynthParams, render};
 
 fn model(name: &str) -> Model {
@@ -114,6 +114,60 @@ fn image_poses_score_as_their_spec_patch_does() {
     // A depth-only frame cannot feed the IR model.
     let no_ir = Shot { ir: None, ..frame };
     assert!(classify(&m, &no_ir, &poses[..1]).unwrap_err().to_string().contains("ir"));
+}
+
+#[test]
+fn turned_scores_are_the_mean_over_the_patchs_quarter_turns() {
+    let scene = render(5, &SynthParams { width: 320, height: 240, ..SynthParams::default() });
+    let frame = Shot { depth: &scene.depth, ir: Some(&scene.ir), fx: scene.fx, gripper: Gripper::default() };
+    let m = model("grasp-ir-depth");
+    assert_eq!(m.turns, 1, "the shipped card scores the patch as cut");
+    let poses: Vec<GraspPose> =
+        (0..12).map(|k| GraspPose::new(60.0 + 17.0 * k as f64, 120.0, 0.26 * k as f64)).collect();
+    let plain = classify(&m, &frame, &poses).unwrap();
+    assert_eq!(plain, classify_turned(&m, &frame, &poses, 1).unwrap());
+    let mut moved = 0;
+    for (turns, ks) in [(2, vec![0, 2]), (4, vec![0, 1, 2, 3])] {
+        let scores = classify_turned(&m, &frame, &poses, turns).unwrap();
+        for ((p, &s), &s1) in poses.iter().zip(&scores).zip(&plain) {
+            let crop = frame.crop_at(p.x, p.y).unwrap();
+            let refs = patch_for(&m, &frame, &crop).unwrap();
+            let local = patch_poses(&crop, [p]);
+            let mean = ks
+                .iter()
+                .map(|&k| {
+                    let (tp, tq) = quarter_turn(&refs, &local, k);
+                    m.score_unsplit(&tp, &tq).unwrap()[0]
+                })
+                .sum::<f32>()
+                / ks.len() as f32;
+            assert!((s - mean).abs() < 1e-4, "{turns} turns, pose {p:?}: served {s} vs mean {mean}");
+            moved += usize::from((s - s1).abs() > 1e-3);
+        }
+    }
+    assert!(moved > 0, "turning never changed a score: the check would be void");
+
+    // A card's test_time_turns sets the model's default; anything but 1, 2 or 4 is refused.
+    let dir = tempfile::tempdir().unwrap();
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
+    std::fs::copy(shipped.join("grasp-ir-depth.onnx"), dir.path().join("grasp-ir-depth.onnx")).unwrap();
+    let mut card: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(shipped.join("grasp-ir-depth.json")).unwrap()).unwrap();
+    for (turns, ok) in [(4, true), (3, false)] {
+        card["test_time_turns"] = turns.into();
+        std::fs::write(dir.path().join("grasp-ir-depth.json"), card.to_string()).unwrap();
+        match Model::load(&dir.path().join("grasp-ir-depth.onnx")) {
+            Ok(turned) => {
+                assert!(ok, "test_time_turns {turns} was taken");
+                assert_eq!(turned.turns, 4);
+                assert_eq!(classify(&turned, &frame, &poses).unwrap(), classify_turned(&m, &frame, &poses, 4).unwrap());
+            }
+            Err(e) => {
+                assert!(!ok, "{e}");
+                assert!(e.to_string().contains("test_time_turns"), "{e}");
+            }
+        }
+    }
 }
 
 #[test]

@@ -93,6 +93,41 @@ fn exact_grasps_are_clear_suppressed_and_explained() {
 }
 
 #[test]
+fn poses_clear_of_the_edge_margin_come_first_and_thin_parts_keep_theirs() {
+    // A floor at 0.70 m, a bar 3 px wide (no centre on it has 2 px of bar all round) and one
+    // 6 px wide (whose middle has), both 4 cm high.
+    let mut d = flat(160, 120, 0.70, 0.001);
+    fill(&mut d, 40, 20, 43, 100, 0.66);
+    fill(&mut d, 100, 20, 106, 100, 0.66);
+    let gt = ground_truth::Params { fx: FX, ..Default::default() };
+    // The check itself: 1 px inside the wide bar's edge is positive as SPEC §3 has it, not
+    // with a 2 px margin; its middle is both.
+    assert!(ground_truth::pose_positive_within(&d, &gt, 101, 60, 0.0, 0));
+    assert!(!ground_truth::pose_positive_within(&d, &gt, 101, 60, 0.0, 2));
+    assert!(ground_truth::pose_positive_within(&d, &gt, 103, 60, 0.0, 2));
+    assert_eq!(
+        ground_truth::pose_positive_within(&d, &gt, 103, 60, 0.0, 0),
+        ground_truth::pose_positive(&d, &gt, 103, 60, 0.0)
+    );
+
+    let m = depth_model();
+    let out = multigrasp::run(&m, &shot(&d), &Options::default()).unwrap();
+    let clear: Vec<bool> = out
+        .grasps
+        .iter()
+        .map(|g| ground_truth::pose_positive_within(&d, &gt, g.x as u32, g.y as u32, g.theta, 2))
+        .collect();
+    assert!(clear.first() == Some(&true), "the best grasp clears the margin: {clear:?}");
+    assert!(clear.windows(2).all(|w| w[0] >= w[1]), "every grasp clear of the margin comes first: {clear:?}");
+    assert!(out.grasps.iter().any(|g| g.x < 43.0), "the thin bar keeps its grasps, after the others");
+    // Without a margin the same number of grasps, by robustness alone.
+    let plain = multigrasp::run(&m, &shot(&d), &Options { edge_margin: 0, ..Options::default() }).unwrap();
+    assert_eq!(plain.grasps.len(), out.grasps.len());
+    let bad = Options { edge_margin: multigrasp::MAX_EDGE_MARGIN_PX + 1, ..Options::default() };
+    assert_eq!(bad.validate(160, 120).unwrap_err().field, "edge_margin");
+}
+
+#[test]
 fn position_is_the_pinhole_projection_of_the_centre() {
     let d = two_bars();
     let m = depth_model();
