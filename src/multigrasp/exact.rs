@@ -183,6 +183,9 @@ fn candidates(
     // thin parts keep their grasps after the sure ones.
     let margin = opts.edge_margin;
     let tiers: &[u32] = if margin > 0 { &[margin, 0] } else { &[0] };
+    // Which of each part's poses are taken: the second tier walks the parts again, and with
+    // `nms_px` 0 suppression alone would not keep a pose from being taken twice.
+    let mut taken: Vec<Vec<bool>> = by_part.iter().map(|p| vec![false; p.len()]).collect();
     for &tier in tiers {
         let mut next = vec![0usize; parts];
         while kept.len() < limit {
@@ -190,7 +193,11 @@ fn candidates(
             for &part in &order {
                 // The part's most robust pose that no kept pose suppresses.
                 while let Some(&(r, i, j)) = by_part[part].get(next[part]) {
+                    let at = next[part];
                     next[part] += 1;
+                    if taken[part][at] {
+                        continue;
+                    }
                     let pose = GraspPose::new((i as i64 % w) as f64, (i as i64 / w) as f64, truth.angles[j as usize]);
                     // A bounded hole share is checked on the poses about to be taken only.
                     if let HolePolicy::Share(_) = opts.holes {
@@ -204,6 +211,7 @@ fn candidates(
                         continue;
                     }
                     if nms.admit(pose, opts.nms_px.unwrap_or_else(|| plate_px(shot, pose.x, pose.y))) {
+                        taken[part][at] = true;
                         kept.push(Candidate { pose, robustness: r, round });
                         took = true;
                         break;

@@ -123,6 +123,14 @@ fn poses_clear_of_the_edge_margin_come_first_and_thin_parts_keep_theirs() {
     // Without a margin the same number of grasps, by robustness alone.
     let plain = multigrasp::run(&m, &shot(&d), &Options { edge_margin: 0, ..Options::default() }).unwrap();
     assert_eq!(plain.grasps.len(), out.grasps.len());
+    // Without suppression the second tier does not take a first-tier pose again.
+    let unsuppressed = Options { nms_px: Some(0.0), top_k: Some(200), ..Options::default() };
+    let all = multigrasp::run(&m, &shot(&d), &unsuppressed).unwrap();
+    let mut seen = std::collections::HashSet::new();
+    for g in &all.grasps {
+        assert!(seen.insert((g.x.to_bits(), g.y.to_bits(), g.theta.to_bits())), "taken twice: {g:?}");
+    }
+    assert!(all.grasps.len() > out.grasps.len());
     let bad = Options { edge_margin: multigrasp::MAX_EDGE_MARGIN_PX + 1, ..Options::default() };
     assert_eq!(bad.validate(160, 120).unwrap_err().field, "edge_margin");
 }
