@@ -202,7 +202,7 @@ fn app_document() -> Value {
             "/api/scenes/{id}/{file}": {"get": op("an image: ir.png, depth.png, rgb.png, gt.png, mask.png, depth.raw.png", "200", png, &["400", "401", "403", "404", "409"],
                 json!({"parameters": [{"name": "id", "in": "path", "required": true, "schema": {"type": "integer"}}, {"name": "file", "in": "path", "required": true, "schema": {"type": "string"}}]}))},
             "/api/scenes/{id}/classify": {"post": op("score poses on a stored scene", "200", json_body("Scores"), &["400", "401", "403", "404", "422", "503"],
-                merge(id_param(), json_request(json!({"type": "object", "required": ["poses"], "properties": {"poses": {"type": "array", "items": {"$ref": "#/components/schemas/Pose"}}, "model": {"type": "string"}}}))))},
+                merge(id_param(), json_request(json!({"type": "object", "required": ["poses"], "properties": {"poses": {"type": "array", "items": {"$ref": "#/components/schemas/Pose"}}, "model": {"type": "string"}, "turns": {"enum": [1, 2, 4]}}}))))},
             "/api/scenes/{id}/multigrasp": {"post": op("multigrasp on a stored scene", "200", json_body("Multigrasp"), &["400", "401", "403", "404", "422", "503"], id_param())},
             "/api/models": {"get": op("the models with their cards", "200", json_body("Models"), &["401", "403", "503"], json!({}))},
             "/api/models/reload": {"post": op("load models/ again", "200", json_body("Models"), &["401", "403"], json!({}))},
