@@ -247,7 +247,7 @@ impl std::fmt::Debug for Model {
 /// What a card says: its JSON, channels, depth normalisation and test-time turns.
 type CardInfo = (serde_json::Value, Vec<Channel>, DepthNorm, usize);
 
-/// A card's JSON, channels and depth normalisation; `card_path` names it in errors.
+/// A card's JSON, channels, depth normalisation and test-time turns; `card_path` names it in errors.
 fn parse_card(text: &[u8], card_path: &Path) -> Result<CardInfo, ClassifierError> {
     let card_err = |detail: String| ClassifierError::Card { path: card_path.to_path_buf(), detail };
     let card: serde_json::Value = serde_json::from_slice(text).map_err(|e| card_err(e.to_string()))?;

@@ -84,10 +84,28 @@ pub struct ModelsArgs {
     /// the models compiled into the binary, by name.
     #[arg(long, env = "GRASPLAB_MODELS")]
     pub models: Option<PathBuf>,
+}
+
+/// A models folder and the test-time turns of the model a command scores with.
+#[derive(Args)]
+pub struct ScoringModelArgs {
+    #[command(flatten)]
+    models: ModelsArgs,
     /// Score each patch at this many quarter turns and average (1, 2 or 4; default: the
     /// model card's `test_time_turns`, else 1).
     #[arg(long, value_parser = parse_turns)]
-    pub turns: Option<usize>,
+    turns: Option<usize>,
+}
+
+impl ScoringModelArgs {
+    /// Loads the model `name` ([`ModelsArgs::load`]) with `--turns` over its card's.
+    pub fn load(&self, name: &str) -> Result<Model, CliError> {
+        let mut model = self.models.load(name)?;
+        if let Some(t) = self.turns {
+            model.turns = t;
+        }
+        Ok(model)
+    }
 }
 
 /// A `--turns` value: one of [`grasplab::classifier::TURN_COUNTS`].
@@ -103,11 +121,7 @@ impl ModelsArgs {
     /// Loads the model `name`: `MODELS/NAME.onnx` with its card if the folder has it, else the
     /// compiled-in one.
     pub fn load(&self, name: &str) -> Result<Model, CliError> {
-        let mut model = Registry::one(self.models.as_deref(), name).plain()?;
-        if let Some(t) = self.turns {
-            model.turns = t;
-        }
-        Ok(model)
+        Registry::one(self.models.as_deref(), name).plain()
     }
 }
 
@@ -131,7 +145,7 @@ pub struct ShotArgs {
     #[arg(long, default_value = DEFAULT_MODEL)]
     model: String,
     #[command(flatten)]
-    models: ModelsArgs,
+    models: ScoringModelArgs,
 }
 
 /// What [`ShotArgs`] loads: the model and the decoded images.

@@ -14,7 +14,7 @@ use grasplab::multigrasp::{self, HolePolicy, Method, Ranking};
 use grasplab::patch::{DepthNorm, Shot};
 use grasplab::progress::Progress;
 
-use super::args::{CameraArgs, DataArgs, ModelsArgs};
+use super::args::{CameraArgs, DataArgs, ScoringModelArgs};
 use super::{CliError, Context, read, write};
 
 /// The split of scenes into training and validation (as `dataset` and `eval` share it).
@@ -154,7 +154,7 @@ pub struct EvalArgs {
     #[arg(long)]
     model: String,
     #[command(flatten)]
-    models: ModelsArgs,
+    models: ScoringModelArgs,
     /// Every labelled scene (for a store never trained on), not only the validation split.
     #[arg(long)]
     all: bool,

@@ -54,3 +54,33 @@ fn gt_fails_with_one_clear_line() {
         grasplab().args(["gt", "--angle-step", "0", "--depth"]).arg(dir.path().join("missing.png")).output().unwrap();
     assert!(!out.status.success());
 }
+
+#[test]
+fn classify_takes_test_time_turns_and_refuses_others() {
+    let dir = tempfile::tempdir().unwrap();
+    let depth = dir.path().join("d.png");
+    std::fs::write(&depth, ridge(160, 120, 70, 8, 0.67, 0.70, 0.001).to_png16().unwrap()).unwrap();
+    let poses = dir.path().join("poses.json");
+    std::fs::write(&poses, r#"[{"x": 74, "y": 60, "theta": 0.0}, {"x": 20, "y": 30, "theta": 1.0}]"#).unwrap();
+    let run = |turns: &str| {
+        grasplab()
+            .args(["classify", "--model", "grasp-depth", "--turns", turns, "--depth"])
+            .arg(&depth)
+            .arg("--poses")
+            .arg(&poses)
+            .output()
+            .unwrap()
+    };
+    let scores = |turns: &str| -> Vec<f64> {
+        let out = run(turns);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        v["scores"].as_array().unwrap().iter().map(|s| s["score"].as_f64().unwrap()).collect()
+    };
+    let (one, four) = (scores("1"), scores("4"));
+    assert_eq!(one.len(), 2);
+    assert!(one.iter().zip(&four).any(|(a, b)| (a - b).abs() > 1e-4), "turns changed nothing: {one:?} {four:?}");
+    let out = run("3");
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("[1, 2, 4]"));
+}
