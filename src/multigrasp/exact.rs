@@ -182,11 +182,11 @@ fn candidates(
     // farthest within the edge margin (off a stereo sensor's spread edges), then the rest, so
     // thin parts keep their grasps after the sure ones.
     let margin = opts.edge_margin;
-    let tiers: &[u32] = if margin > 0 { &[margin, 0] } else { &[0] };
-    // Which of each part's poses are taken: the second tier walks the parts again, and with
-    // `nms_px` 0 suppression alone would not keep a pose from being taken twice.
-    let mut taken: Vec<Vec<bool>> = by_part.iter().map(|p| vec![false; p.len()]).collect();
-    for &tier in tiers {
+    // The poses the first tier left for the margin alone. The second tier runs only once the
+    // first has walked every pose, and reconsiders just these: the others were taken, fail the
+    // hole share, or are suppressed by poses kept since (suppression only grows).
+    let mut deferred: Vec<Vec<bool>> = by_part.iter().map(|p| vec![false; p.len()]).collect();
+    for tier in 0..1 + usize::from(margin > 0) {
         let mut next = vec![0usize; parts];
         while kept.len() < limit {
             let mut took = false;
@@ -195,23 +195,27 @@ fn candidates(
                 while let Some(&(r, i, j)) = by_part[part].get(next[part]) {
                     let at = next[part];
                     next[part] += 1;
-                    if taken[part][at] {
+                    if tier == 1 && !deferred[part][at] {
                         continue;
                     }
                     let pose = GraspPose::new((i as i64 % w) as f64, (i as i64 / w) as f64, truth.angles[j as usize]);
-                    // A bounded hole share is checked on the poses about to be taken only.
-                    if let HolePolicy::Share(_) = opts.holes {
-                        let holes = ground_truth::check_pose(shot.depth, gt, pose.x, pose.y, pose.theta).holes;
-                        if !opts.holes.allows(holes) {
+                    // The hole share and the margin are checked on the poses about to be taken
+                    // only, in the first tier; the second's passed the share there.
+                    if tier == 0 {
+                        if let HolePolicy::Share(_) = opts.holes {
+                            let holes = ground_truth::check_pose(shot.depth, gt, pose.x, pose.y, pose.theta).holes;
+                            if !opts.holes.allows(holes) {
+                                continue;
+                            }
+                        }
+                        let (px, py) = (pose.x as u32, pose.y as u32);
+                        if margin > 0 && !ground_truth::pose_positive_within(shot.depth, gt, px, py, pose.theta, margin)
+                        {
+                            deferred[part][at] = true;
                             continue;
                         }
                     }
-                    let (px, py) = (pose.x as u32, pose.y as u32);
-                    if tier > 0 && !ground_truth::pose_positive_within(shot.depth, gt, px, py, pose.theta, tier) {
-                        continue;
-                    }
                     if nms.admit(pose, opts.nms_px.unwrap_or_else(|| plate_px(shot, pose.x, pose.y))) {
-                        taken[part][at] = true;
                         kept.push(Candidate { pose, robustness: r, round });
                         took = true;
                         break;
