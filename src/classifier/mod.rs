@@ -55,6 +55,13 @@ pub const EMBEDDED: &[Embedded] = &[
 /// it and its half turn, or all four quarter turns.
 pub const TURN_COUNTS: [usize; 3] = [1, 2, 4];
 
+/// `v` as a test-time turn count: the one of [`TURN_COUNTS`] it equals, else `None` (a
+/// fraction, a negative or a non-finite number included). Cards, flags and requests all check
+/// with it, each saying in its own words what was wrong.
+pub fn turn_count(v: f64) -> Option<usize> {
+    TURN_COUNTS.iter().copied().find(|&t| t as f64 == v)
+}
+
 /// Where a model's files came from.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Source {
@@ -269,9 +276,9 @@ fn parse_card(text: &[u8], card_path: &Path) -> Result<CardInfo, ClassifierError
     };
     let turns = match card.get("test_time_turns") {
         None => 1,
-        Some(v) => match v.as_u64() {
-            Some(t) if TURN_COUNTS.contains(&(t as usize)) => t as usize,
-            _ => return Err(card_err(format!("test_time_turns {v} must be one of {TURN_COUNTS:?}"))),
+        Some(v) => match v.as_f64().and_then(turn_count) {
+            Some(t) => t,
+            None => return Err(card_err(format!("test_time_turns {v} must be one of {TURN_COUNTS:?}"))),
         },
     };
     Ok((card, channels, depth_norm, turns))
@@ -639,6 +646,21 @@ impl Registry {
                 let detail = format!("no such model (there are {known:?})");
                 Err(ClassifierError::Load { name: name.to_string(), detail })
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_turn_count_is_one_of_the_counts_exactly() {
+        for t in TURN_COUNTS {
+            assert_eq!(turn_count(t as f64), Some(t));
+        }
+        for v in [0.0, 3.0, 8.0, 1.5, -1.0, f64::NAN, f64::INFINITY] {
+            assert_eq!(turn_count(v), None, "{v}");
         }
     }
 }

@@ -111,10 +111,10 @@ impl ScoringModelArgs {
 /// A `--turns` value: one of [`grasplab::classifier::TURN_COUNTS`].
 fn parse_turns(s: &str) -> Result<usize, String> {
     let counts = grasplab::classifier::TURN_COUNTS;
-    match s.parse::<usize>() {
-        Ok(t) if counts.contains(&t) => Ok(t),
-        _ => Err(format!("{s:?} is not one of {counts:?}")),
-    }
+    s.parse::<f64>()
+        .ok()
+        .and_then(grasplab::classifier::turn_count)
+        .ok_or_else(|| format!("{s:?} is not one of {counts:?}"))
 }
 
 impl ModelsArgs {

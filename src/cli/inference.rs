@@ -68,6 +68,10 @@ pub struct MultigraspArgs {
     /// depth taken as the farthest within it come first (0: by robustness alone).
     #[arg(long, default_value_t = multigrasp::DEFAULT_EDGE_MARGIN_PX)]
     edge_margin: u32,
+    /// The exact method's least part area in mm²: the poses of parts whose graspable centres
+    /// cover less come after those of larger parts (0: every part in the same rounds).
+    #[arg(long, default_value_t = multigrasp::DEFAULT_MIN_PART_AREA_MM2)]
+    min_part_area_mm2: f64,
     /// Principal point x in pixels (default: the image centre).
     #[arg(long)]
     cx: Option<f64>,
@@ -130,6 +134,7 @@ impl MultigraspArgs {
             cx: self.cx,
             cy: self.cy,
             edge_margin: self.edge_margin,
+            min_part_area_mm2: self.min_part_area_mm2,
             ..Options::default()
         };
         opts.validate(width, height).map_err(|e| CliError::msg(format!("--{}: {e}", e.field.replace('_', "-"))))

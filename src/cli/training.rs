@@ -199,7 +199,10 @@ fn detectors() -> Vec<(String, Detector)> {
         ("ground truth on sensor depth (baseline)".into(), Detector::GroundTruthOnSensor),
         ("thesis (SPEC §8, threshold 0.5)".into(), Detector::Multigrasp(thesis)),
         (
-            "exact (default): rank network × robustness, holes share ≤ 0.3, edge margin 2 px".into(),
+            format!(
+                "exact (default): rank network × robustness, holes share ≤ 0.3, edge margin 2 px, parts ≥ {} mm² first",
+                multigrasp::DEFAULT_MIN_PART_AREA_MM2
+            ),
             Detector::Multigrasp(exact(Ranking::Product, default)),
         ),
         ("exact, rank network, holes share ≤ 0.3".into(), Detector::Multigrasp(exact(Ranking::Network, default))),
@@ -210,6 +213,10 @@ fn detectors() -> Vec<(String, Detector)> {
         (
             "exact, no edge margin".into(),
             Detector::Multigrasp(multigrasp::Options { edge_margin: 0, ..exact(Ranking::Product, default) }),
+        ),
+        (
+            "exact, small parts in the same rounds".into(),
+            Detector::Multigrasp(multigrasp::Options { min_part_area_mm2: 0.0, ..exact(Ranking::Product, default) }),
         ),
     ]
 }

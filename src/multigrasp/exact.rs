@@ -12,6 +12,8 @@
 //!    round the most robust pose left of every part, with non-maximum suppression, until a few
 //!    times `top_k` are taken. First only poses that stay positive with the centre's depth
 //!    taken as the farthest within the edge margin (`Options::edge_margin`), then the rest.
+//!    Parts whose graspable centres cover less than `Options::min_part_area_mm2` come after all
+//!    of those of larger parts, in the same two tiers: such specks are mostly sensor noise.
 //!    The network scores each on a patch sized and centred on it — the score `/classify`
 //!    gives (SPEC §9).
 //! 4. They are ranked round by round ([`Ranking`] within a round), so the best grasps come from
@@ -175,6 +177,15 @@ fn candidates(
         }
         by_part[part].push((r, i, j));
     }
+    // Each part's area: its graspable centres, each the scene area its pixel sees at its depth.
+    let mut area = vec![0.0f64; parts];
+    for (i, &l) in label.iter().enumerate() {
+        if l != u32::MAX {
+            let z = shot.depth.units[i] as f64 * shot.depth.scale;
+            area[l as usize] += (z / shot.fx).powi(2) * 1e6;
+        }
+    }
+    let small: Vec<bool> = area.iter().map(|&a| a < opts.min_part_area_mm2).collect();
     let mut nms = Suppressor::new(opts.nms_deg.unwrap_or(DEFAULT_NMS_DEG));
     let mut kept: Vec<Candidate> = Vec::new();
     let mut round = 0;
@@ -186,11 +197,13 @@ fn candidates(
     // first has walked every pose, and reconsiders just these: the others were taken, fail the
     // hole share, or are suppressed by poses kept since (suppression only grows).
     let mut deferred: Vec<Vec<bool>> = by_part.iter().map(|p| vec![false; p.len()]).collect();
-    for tier in 0..1 + usize::from(margin > 0) {
+    // The larger parts' two tiers, then the small parts' (their sets of parts are disjoint).
+    let tiers = (0..2).flat_map(|size| (0..1 + usize::from(margin > 0)).map(move |tier| (size == 1, tier)));
+    for (smaller, tier) in tiers {
         let mut next = vec![0usize; parts];
         while kept.len() < limit {
             let mut took = false;
-            for &part in &order {
+            for &part in order.iter().filter(|&&p| small[p] == smaller) {
                 // The part's most robust pose that no kept pose suppresses.
                 while let Some(&(r, i, j)) = by_part[part].get(next[part]) {
                     let at = next[part];

@@ -113,6 +113,17 @@ pub const DEFAULT_EDGE_MARGIN_PX: u32 = 2;
 /// The widest edge margin a request may ask for, in pixels.
 pub const MAX_EDGE_MARGIN_PX: u32 = 8;
 
+/// The exact method's least part area unless told otherwise, in mm²: the graspable centres
+/// of a part (a connected region of the processor's mask on the sensor depth) must cover this
+/// much of the scene, measured at their depths, for its poses to be taken before those of
+/// smaller parts. 25 mm² is a 5 × 5 mm square of centres, the position error a cell makes. A
+/// region smaller than that is most often sensor noise that happens to clear the plates
+/// (docs/history.md, "Small parts last"): on pybullet's four draws the best grasps of such
+/// regions were right 23–56 % of the time, those of larger ones 62–100 %.
+pub const DEFAULT_MIN_PART_AREA_MM2: f64 = 25.0;
+/// The largest least part area a request may ask for, in mm².
+pub const MAX_MIN_PART_AREA_MM2: f64 = 10_000.0;
+
 /// What a detection request asks for. `None` takes the method's default.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Options {
@@ -145,6 +156,9 @@ pub struct Options {
     /// The exact method's edge margin in pixels ([`DEFAULT_EDGE_MARGIN_PX`]; 0 takes poses by
     /// robustness alone).
     pub edge_margin: u32,
+    /// The exact method's least part area in mm² ([`DEFAULT_MIN_PART_AREA_MM2`]; 0 takes
+    /// every part in the same rounds).
+    pub min_part_area_mm2: f64,
 }
 
 impl Default for Options {
@@ -162,6 +176,7 @@ impl Default for Options {
             ranking: Ranking::default(),
             turns: None,
             edge_margin: DEFAULT_EDGE_MARGIN_PX,
+            min_part_area_mm2: DEFAULT_MIN_PART_AREA_MM2,
         }
     }
 }
@@ -203,8 +218,17 @@ impl Options {
                 format!("edge_margin must be from 0 to {MAX_EDGE_MARGIN_PX} pixels, got {}", self.edge_margin),
             );
         }
+        if !(self.min_part_area_mm2.is_finite() && (0.0..=MAX_MIN_PART_AREA_MM2).contains(&self.min_part_area_mm2)) {
+            return bad(
+                "min_part_area_mm2",
+                format!(
+                    "min_part_area_mm2 must be from 0 to {MAX_MIN_PART_AREA_MM2} mm², got {}",
+                    self.min_part_area_mm2
+                ),
+            );
+        }
         if let Some(t) = self.turns {
-            if !TURN_COUNTS.contains(&t) {
+            if crate::classifier::turn_count(t as f64).is_none() {
                 return bad("turns", format!("turns must be one of {TURN_COUNTS:?}, got {t}"));
             }
             if t > 1 && self.method == Method::Thesis {

@@ -40,10 +40,9 @@ struct Fields {
 pub(super) fn turns(t: Option<f64>) -> Result<Option<usize>, AppError> {
     match t {
         None => Ok(None),
-        Some(t) if t.fract() == 0.0 && classifier::TURN_COUNTS.contains(&(t as usize)) => Ok(Some(t as usize)),
-        Some(t) => {
-            Err(AppError::invalid("turns", format!("turns must be one of {:?}, got {t}", classifier::TURN_COUNTS)))
-        }
+        Some(t) => classifier::turn_count(t).map(Some).ok_or_else(|| {
+            AppError::invalid("turns", format!("turns must be one of {:?}, got {t}", classifier::TURN_COUNTS))
+        }),
     }
 }
 
@@ -69,6 +68,7 @@ const MULTIGRASP_FIELDS: &[&str] = &[
     "cy",
     "turns",
     "edge_margin",
+    "min_part_area_mm2",
 ];
 
 async fn read_fields(mut multipart: Multipart, allowed: &[&str]) -> Result<Fields, AppError> {
@@ -100,6 +100,7 @@ async fn read_fields(mut multipart: Multipart, allowed: &[&str]) -> Result<Field
             "cy" => d.cy = Some(number("cy", &bytes)?),
             "turns" => d.turns = Some(number("turns", &bytes)?),
             "edge_margin" => d.edge_margin = Some(number("edge_margin", &bytes)?),
+            "min_part_area_mm2" => d.min_part_area_mm2 = Some(number("min_part_area_mm2", &bytes)?),
             "method" => d.method = Some(text("method", &bytes)?.trim().to_string()),
             "holes" => d.holes = Some(text("holes", &bytes)?.trim().to_string()),
             "reevaluate" => {
@@ -162,6 +163,7 @@ pub(super) fn options(d: &SceneMultigrasp, width: u32, height: u32) -> Result<Op
         cy: d.cy,
         turns: turns(d.turns)?,
         edge_margin,
+        min_part_area_mm2: d.min_part_area_mm2.unwrap_or(multigrasp::DEFAULT_MIN_PART_AREA_MM2),
         ..Options::default()
     };
     Ok(opts.validate(width, height)?)
@@ -284,7 +286,7 @@ fn multigrasp_reply(
 }
 
 /// `POST /multigrasp` (multipart: `depth`, `ir`; optional `model`, `method`, `top_k`, `nms_px`,
-/// `nms_deg`, `holes`, `cx`, `cy`, `turns`, `edge_margin`, `threshold`, `stride`, `padding`, `reevaluate`,
+/// `nms_deg`, `holes`, `cx`, `cy`, `turns`, `edge_margin`, `min_part_area_mm2`, `threshold`, `stride`, `padding`, `reevaluate`,
 /// `depth_scale`, `fx`; `?format=png` or `Accept: image/png` for the image).
 pub async fn multigrasp(
     State(state): State<AppState>,

@@ -9,7 +9,7 @@
 //! - [`MULTIGRASP`], detection on the raw arrays a robot program holds: `depth` UINT16 `[H, W]`
 //!   (units of the `depth_scale` parameter), `ir` UINT8 or UINT16 `[H, W]` (for models that read
 //!   IR), and as request parameters `depth_scale`, `fx`, `model` (the network) and every option
-//!   of `/multigrasp` (`method`, `top_k`, `nms_px`, `nms_deg`, `holes`, `cx`, `cy`, `turns`, `edge_margin`, `threshold`,
+//!   of `/multigrasp` (`method`, `top_k`, `nms_px`, `nms_deg`, `holes`, `cx`, `cy`, `turns`, `edge_margin`, `min_part_area_mm2`, `threshold`,
 //!   `stride`, `padding`, `reevaluate`). Its outputs are the grasps, best first, as tensors of
 //!   `[G]` (`x`, `y`, `theta`, `score`, `depth_m`, `width_px`, `width_m`, `clear`) and `[G, 3]`
 //!   (`position_m`): exactly the members of the multipart `/multigrasp` answer.
@@ -461,7 +461,7 @@ pub async fn model_metadata(State(state): State<AppState>, Path(name): Path<Stri
                 outputs,
                 json!({"default_model": DEFAULT_MODEL, "ir_datatypes": ["UINT8", "UINT16"],
                        "parameters": ["depth_scale", "fx", "model", "method", "top_k", "nms_px", "nms_deg", "holes",
-                                      "cx", "cy", "threshold", "stride", "padding", "reevaluate", "turns", "edge_margin"]}),
+                                      "cx", "cy", "threshold", "stride", "padding", "reevaluate", "turns", "edge_margin", "min_part_area_mm2"]}),
             )
         }
     };
@@ -550,7 +550,7 @@ fn multigrasp_parameters(head: &Value) -> Result<(f64, f64, SceneMultigrasp), Oi
                     members.insert(k.clone(), Value::String(v.to_string()));
                 }
                 "model" | "threshold" | "stride" | "padding" | "reevaluate" | "method" | "top_k" | "nms_px"
-                | "nms_deg" | "holes" | "cx" | "cy" | "turns" | "edge_margin" => {
+                | "nms_deg" | "holes" | "cx" | "cy" | "turns" | "edge_margin" | "min_part_area_mm2" => {
                     members.insert(k.clone(), v.clone());
                 }
                 k if IGNORED_PARAMETERS.contains(&k) => {}

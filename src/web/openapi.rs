@@ -95,6 +95,7 @@ fn app_document() -> Value {
         ("reevaluate", "boolean"),
         ("turns", "integer"),
         ("edge_margin", "integer"),
+        ("min_part_area_mm2", "number"),
     ]);
     let mg_query = json!({"parameters": [{"name": "format", "in": "query", "required": false, "schema": {"enum": ["json", "png"]}}]});
     let mg_ok = json!({"description": "grasps, or with ?format=png the drawn image", "content": {

@@ -252,6 +252,10 @@ pub struct SceneMultigrasp {
     /// The exact method's edge margin in whole pixels, 0 to 8 (default 2).
     #[serde(default)]
     pub edge_margin: Option<f64>,
+    /// The exact method's least part area in mm², 0 to 10 000 (default 25): the poses of
+    /// smaller parts come after those of larger ones.
+    #[serde(default)]
+    pub min_part_area_mm2: Option<f64>,
 }
 
 /// The JSON answer of `/multigrasp` and `/api/scenes/{id}/multigrasp` (also what

@@ -301,6 +301,8 @@ async fn bad_inference_input_names_the_field() {
         (("turns", b"8".to_vec()), "turns"),
         (("edge_margin", b"9".to_vec()), "edge_margin"),
         (("edge_margin", b"1.5".to_vec()), "edge_margin"),
+        (("min_part_area_mm2", b"-1".to_vec()), "min_part_area_mm2"),
+        (("min_part_area_mm2", b"1e9".to_vec()), "min_part_area_mm2"),
     ] {
         let p = post(&server, "/multigrasp", &with(&[extra], &[])).await.problem(422);
         assert_eq!(p["field"], field, "{p}");

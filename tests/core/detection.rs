@@ -136,6 +136,33 @@ fn poses_clear_of_the_edge_margin_come_first_and_thin_parts_keep_theirs() {
 }
 
 #[test]
+fn parts_too_small_for_the_least_area_come_after_the_larger_ones() {
+    // A floor at 0.70 m, a bar 6 × 80 px (its graspable centres cover about 900 mm² at 0.66 m)
+    // and a speck 3 × 3 px (at most 9 centres, about 17 mm²), both 4 cm high.
+    let mut d = flat(160, 120, 0.70, 0.001);
+    fill(&mut d, 40, 20, 46, 100, 0.66);
+    fill(&mut d, 110, 60, 113, 63, 0.66);
+    let on_speck = |g: &multigrasp::Grasp| (105.0..118.0).contains(&g.x);
+    let m = depth_model();
+    // No edge margin: no centre on the speck has 2 px of it all round, so the margin alone
+    // would put its poses last.
+    let plain = Options { edge_margin: 0, ..Options::default() };
+    let out = multigrasp::run(&m, &shot(&d), &plain).unwrap();
+    let speck: Vec<bool> = out.grasps.iter().map(on_speck).collect();
+    assert!(speck.iter().any(|&s| s), "the speck keeps its grasps: {speck:?}");
+    assert!(!speck[0], "the best grasp is on the bar: {speck:?}");
+    assert!(speck.windows(2).all(|w| w[0] <= w[1]), "every grasp on the bar comes first: {speck:?}");
+    // Without the least area the speck is a part like the bar: its best grasp is in the first round.
+    let same = multigrasp::run(&m, &shot(&d), &Options { min_part_area_mm2: 0.0, ..plain }).unwrap();
+    assert_eq!(same.grasps.len(), out.grasps.len());
+    assert!(same.grasps.iter().take(2).any(on_speck), "{:?}", same.grasps.iter().map(on_speck).collect::<Vec<_>>());
+    for v in [-1.0, f64::NAN, multigrasp::MAX_MIN_PART_AREA_MM2 + 1.0] {
+        let bad = Options { min_part_area_mm2: v, ..Options::default() };
+        assert_eq!(bad.validate(160, 120).unwrap_err().field, "min_part_area_mm2", "{v}");
+    }
+}
+
+#[test]
 fn position_is_the_pinhole_projection_of_the_centre() {
     let d = two_bars();
     let m = depth_model();
