@@ -90,6 +90,42 @@ def draw_batch(split: Split, size: int, gen: torch.Generator, extra_poses: int, 
     return all_idx, patches, poses
 
 
+def augment_ir(patches: torch.Tensor, gen: torch.Generator, share: float) -> torch.Tensor:
+    """The IR channel (channel 0 of a Depth-IR batch) of a `share` of the patches given another look, in place:
+    a sensor or renderer not ours images the same surfaces with another exposure curve, shading, noise and
+    projector pattern, and a network that learned one look of IR misreads the rest. Of those drawn, a tenth lose
+    their IR altogether (as a request without IR is served: all 0); the rest get a gamma exp(N(0, 0.5)), a linear
+    shading gradient of up to +-40 %, Gaussian noise of sd up to 8 % of the range, and in a third bright dots of a
+    projector (0.5-4 % of pixels); each is then min-max normalised to [0, 255] again, as the server normalises.
+    The depth channel is left as it is."""
+    n = patches.shape[0]
+    sel = torch.nonzero(torch.rand(n, generator=gen) < share).flatten()
+    if len(sel) == 0:
+        return patches
+    ir = patches[sel, 0] / 255.0
+    s, h, w = ir.shape
+    u = lambda *shape: torch.rand(*shape, generator=gen)  # noqa: E731
+    gamma = torch.exp(0.5 * torch.randn(s, 1, 1, generator=gen))
+    ir = ir.clamp(min=0).pow(gamma)
+    ys = torch.linspace(-1, 1, h).view(1, h, 1)
+    xs = torch.linspace(-1, 1, w).view(1, 1, w)
+    gx, gy = (u(s, 1, 1) - 0.5) * 0.8, (u(s, 1, 1) - 0.5) * 0.8
+    ir = ir * (1 + gx * xs + gy * ys)
+    ir = ir + u(s, 1, 1) * 0.08 * torch.randn(s, h, w, generator=gen)
+    dotted = torch.nonzero(u(s) < 1 / 3).flatten()
+    if len(dotted):
+        density = 0.005 + 0.035 * u(len(dotted), 1, 1)
+        r = u(len(dotted), h, w)
+        # A dot where r < density, its brightness 0.3-0.8 from where r falls in that interval.
+        ir[dotted] = ir[dotted] + (r < density).float() * (0.3 + 0.5 * r / density)
+    lo = ir.amin(dim=(1, 2), keepdim=True)
+    hi = ir.amax(dim=(1, 2), keepdim=True)
+    ir = (ir - lo) / (hi - lo).clamp(min=1e-6) * 255.0
+    ir = ir * (u(s, 1, 1) >= 0.1).float()
+    patches[sel, 0] = ir
+    return patches
+
+
 def export_onnx(net: GraspNet, path: Path, channels: int):
     served = ServedModel(net).eval()
     patches = torch.rand(2, channels, 224, 224) * 255
@@ -137,6 +173,9 @@ def main(argv=None):
     ap.add_argument("--graded-floor", type=float, default=0.0,
                     help=f"train a positive pose towards FLOOR + (1 - FLOOR) * min(1, robustness / {GRADED_FULL}) instead of 1, "
                          "its exact robustness from pose_robustness.npy (0: plain classes)")
+    ap.add_argument("--ir-augment", type=float, default=0.0,
+                    help="share of each Depth-IR batch whose IR gets another look (augment_ir: exposure curve, "
+                         "shading, noise, projector dots, or no IR); 0: none")
     ap.add_argument("--resume", type=Path,
                     help="continue from NAME.pt; steps count on from its log NAME.log.jsonl, the Adam state comes from "
                          "NAME.opt.pt when there is one (a periodic checkpoint), else restarts")
@@ -195,6 +234,8 @@ def main(argv=None):
             group["lr"] = lr
         all_idx, patches, poses = draw_batch(train, args.batch, gen, args.extra_poses, args.hard_share,
                                              args.centred_share)
+        if args.ir_augment > 0 and args.channels == "ir,depth":
+            patches = augment_ir(patches, gen, args.ir_augment)
         target = graded_target(train.success[all_idx], train.robustness[all_idx], args.graded_floor)
         t = target.reshape(-1)
         loss = loss_fn(net.forward_many(patches, poses).reshape(-1, 2), torch.stack([1 - t, t], dim=1))
@@ -269,7 +310,10 @@ def main(argv=None):
             f"{args.extra_poses} further coin-flip poses of each sampled patch share its trunk run; "
             f"{args.centred_share:.0%} of each batch from the poses of centred patches (where the export has them); "
             + (f"{args.hard_share:.0%} of the negatives drawn from the hard negatives" if args.hard_share is not None
-               else "negatives drawn uniformly (hard negatives in the export's proportion)"),
+               else "negatives drawn uniformly (hard negatives in the export's proportion)")
+            + (f"; the IR of {args.ir_augment:.0%} of each batch given another look (augment_ir: exposure curve, "
+               "shading, noise, projector dots; a tenth of them no IR)" if args.ir_augment > 0 and args.channels == "ir,depth"
+               else ""),
             "seconds": round(elapsed, 1),
             "machine": f"{platform.processor() or platform.machine()}, {args.threads} torch thread(s), CPU",
             "torch": torch.__version__,

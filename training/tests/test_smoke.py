@@ -151,6 +151,24 @@ def test_graded_target_rises_with_robustness_from_the_floor():
     assert torch.equal(train.graded_target(success, robust, 0.0), success.float())
 
 
+def test_ir_augmentation_changes_only_the_ir_of_its_share_and_keeps_it_normalised():
+    gen = torch.Generator().manual_seed(3)
+    patches = torch.rand(400, 2, 224, 224) * 255
+    ir = patches[:, 0]
+    patches[:, 0] = (ir - ir.amin(dim=(1, 2), keepdim=True)) / (ir.amax(dim=(1, 2), keepdim=True)
+                                                                  - ir.amin(dim=(1, 2), keepdim=True)) * 255
+    before = patches.clone()
+    after = train.augment_ir(patches.clone(), gen, 0.5)
+    assert torch.equal(after[:, 1], before[:, 1]), "depth untouched"
+    changed = (after[:, 0] != before[:, 0]).flatten(1).any(1)
+    assert 150 < int(changed.sum()) < 250, "about half the IR changed"
+    top = after[:, 0].flatten(1).amax(1)
+    blank = top == 0
+    assert 5 <= int(blank.sum()) <= 40, "about a tenth of those lose their IR, as a request without IR is served"
+    assert torch.all(after[~blank, 0].flatten(1).amin(1) == 0) and torch.allclose(top[~blank], torch.tensor(255.0))
+    assert torch.equal(train.augment_ir(before.clone(), gen, 0.0), before), "share 0 is no augmentation"
+
+
 def reference_scores(onnx_path, patches, poses):
     """PyTorch's scores for the exported model, from the weights saved beside the ONNX."""
     net = load_checkpoint(onnx_path.with_suffix(".pt"))
