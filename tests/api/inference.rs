@@ -218,6 +218,18 @@ async fn multigrasp_answers_json_and_png() {
     for (g, c) in turned.iter().zip(scores["scores"].as_array().unwrap()) {
         assert_eq!(g["score"], c["score"], "turned: {g} vs {c}");
     }
+    // The edge margin and the least part area reach the library as asked.
+    let mut parts = frame_parts(&s);
+    parts.extend([("edge_margin", b"0".to_vec()), ("min_part_area_mm2", b"0".to_vec())]);
+    let plain = post(&server, "/multigrasp", &parts).await;
+    assert_eq!(plain.status, StatusCode::OK, "{}", String::from_utf8_lossy(&plain.body));
+    let plain = plain.json()["grasps"].as_array().unwrap().clone();
+    let opts = Options { edge_margin: 0, min_part_area_mm2: 0.0, ..Options::default() };
+    let by_both = multigrasp::run(&m, &frame, &opts).unwrap();
+    let xy = |g: &Value| (g["x"].as_f64().unwrap(), g["y"].as_f64().unwrap());
+    let asked: Vec<(f64, f64)> = by_both.grasps.iter().map(|w| (w.x, w.y)).collect();
+    assert_eq!(plain.iter().map(xy).collect::<Vec<_>>(), asked);
+    assert_ne!(asked, got.iter().map(xy).collect::<Vec<_>>(), "on this frame both change the answer");
 
     let r = post(&server, "/multigrasp?format=png", &frame_parts(&s)).await;
     assert_eq!(r.status, StatusCode::OK);
