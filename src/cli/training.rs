@@ -200,7 +200,8 @@ fn detectors() -> Vec<(String, Detector)> {
         ("thesis (SPEC §8, threshold 0.5)".into(), Detector::Multigrasp(thesis)),
         (
             format!(
-                "exact (default): rank network × robustness, holes share ≤ 0.3, edge margin 2 px, parts ≥ {} mm² first",
+                "exact (default): rank network × robustness, holes share ≤ 0.3, edge margin {} px, parts ≥ {} mm² first",
+                multigrasp::DEFAULT_EDGE_MARGIN_PX,
                 multigrasp::DEFAULT_MIN_PART_AREA_MM2
             ),
             Detector::Multigrasp(exact(Ranking::Product, default)),

@@ -117,9 +117,10 @@ pub const MAX_EDGE_MARGIN_PX: u32 = 8;
 /// of a part (a connected region of the processor's mask on the sensor depth) must cover this
 /// much of the scene, measured at their depths, for its poses to be taken before those of
 /// smaller parts. 25 mm² is a 5 × 5 mm square of centres, the position error a cell makes. A
-/// region smaller than that is most often sensor noise that happens to clear the plates
-/// (docs/history.md, "Small parts last"): on pybullet's four draws the best grasps of such
-/// regions were right 23–56 % of the time, those of larger ones 62–100 %.
+/// region that small is most often sensor noise that happens to clear the plates
+/// (docs/history.md, "Small parts last"): through pybullet's matcher and rules and synth's
+/// matcher, the 10 best grasps of each scene were right 23–56 % of the time on regions under
+/// 50 px, 62–94 % on regions of 50–200 px.
 pub const DEFAULT_MIN_PART_AREA_MM2: f64 = 25.0;
 /// The largest least part area a request may ask for, in mm².
 pub const MAX_MIN_PART_AREA_MM2: f64 = 10_000.0;
