@@ -47,6 +47,12 @@
 //! poses at the centre and near it at uniform angles ([`centred_samples`]). They go to both
 //! splits, so validation also measures the served question.
 //!
+//! **Proposed patches** (`proposed > 0`, [`LabelRule::Exact`] only): the default detection
+//! method asks the network about poses the processor finds positive on the *sensor* depth, many
+//! of them false through a stereo sensor's errors. These patches (`patch_class` 3 too) are cut
+//! around such poses, classed by the noise-free depth, the first pose `pose_kind` 5
+//! ([`proposed_samples`]); `train.py --proposed-share` draws a share of each batch from them.
+//!
 //! **Selection** ([`Selection`]): the split is drawn over every labelled scene first, then scenes
 //! outside the selected folders are dropped, so a scene is held out or not whatever the
 //! selection (a leave-one-family-out model and the full model share their validation scenes).
@@ -93,6 +99,10 @@ pub struct Options {
     /// Centred patches per scene with a noise-free depth under [`LabelRule::Exact`] (module
     /// docs; 0 = none).
     pub centred: usize,
+    /// Proposed patches per scene with a noise-free depth under [`LabelRule::Exact`]: centred
+    /// on poses the processor finds positive on the *sensor* depth, the question the default
+    /// detection method asks the network ([`proposed_samples`]; 0 = none).
+    pub proposed: usize,
     /// How poses of scenes with a noise-free depth are classed.
     pub rule: LabelRule,
     /// The tolerance of [`LabelRule::Exact`].
@@ -179,6 +189,8 @@ pub enum PoseKind {
     /// A centred patch's further pose: at its centre, or within [`HARD_WITHIN_PX`] of it, at a
     /// uniform angle.
     Centre = 4,
+    /// A proposed patch's pose: positive under SPEC §3 on the sensor depth.
+    Proposed = 5,
 }
 
 /// The label corners of a patch without a label (all 0 in `patch_label.npy`).
@@ -207,6 +219,7 @@ impl Default for Options {
             gripper: Gripper::default(),
             background: DEFAULT_BACKGROUND,
             centred: DEFAULT_CENTRED,
+            proposed: 0,
             rule: LabelRule::default(),
             tolerance: Tolerance::default(),
             selection: Selection::default(),
@@ -472,6 +485,86 @@ pub fn centred_samples(
     }
     out
 }
+
+/// `opts.proposed` patches of one scene under [`LabelRule::Exact`], each sized and centred as
+/// `/classify` cuts it on a pose that the processor finds positive on the **sensor** depth, a
+/// part (connected region of its mask) drawn first
+/// (holes free, at most [`PROPOSED_MAX_HOLES`] of the plates without a reading): what the default
+/// detection method proposes and asks the network to rank. A sensor's errors make many of them
+/// false; each is classed by exact geometry on the noise-free depth, as detection is measured.
+/// Each patch holds its pose ([`PoseKind::Proposed`]) and the centred patches' further poses.
+pub fn proposed_samples(
+    images: &SceneImages,
+    exact: &ExactLabels,
+    fx: f64,
+    scene: i64,
+    opts: &Options,
+    rng: &mut Rng,
+) -> Result<Vec<Sample>, ground_truth::GroundTruthError> {
+    let gt = ground_truth::Params { gripper: opts.gripper, fx, ..Default::default() };
+    let truth = ground_truth::compute(&images.depth, &gt, true)?;
+    // By part, as detection takes its candidates in rounds over the parts: a part (connected
+    // region of the mask) first, then a pixel of it, then one of its positive angles.
+    let (label, parts) = ground_truth::regions(&truth.mask, truth.width as usize);
+    let mut by_part: Vec<Vec<usize>> = vec![Vec::new(); parts];
+    for (i, &l) in label.iter().enumerate() {
+        if l != u32::MAX {
+            by_part[l as usize].push(i);
+        }
+    }
+    let shot = patch::Shot { depth: &images.depth, ir: images.ir.as_ref(), fx, gripper: opts.gripper };
+    let last = (INPUT_SIZE - 1) as f64;
+    let mut out = Vec::with_capacity(opts.proposed);
+    let w = truth.width as usize;
+    for _ in 0..opts.proposed * 4 {
+        if out.len() == opts.proposed || by_part.is_empty() {
+            break;
+        }
+        let part = &by_part[rng.below(by_part.len())];
+        let i = part[rng.below(part.len())];
+        let (x, y) = ((i % w) as u32, (i / w) as u32);
+        let angles = truth.positive_angles(x, y);
+        let Some(&theta) = angles.get(rng.below(angles.len().max(1))) else { continue };
+        let p = GraspPose::new(x as f64, y as f64, theta);
+        let holes = ground_truth::check_pose(&images.depth, &gt, p.x, p.y, p.theta).holes;
+        if holes.is_none_or(|h| h > PROPOSED_MAX_HOLES) {
+            continue;
+        }
+        let Ok(crop) = shot.crop_at(p.x, p.y) else { continue };
+        let mut s = Sample {
+            scene,
+            positive: false,
+            origin: Origin::Centred,
+            label: NO_LABEL,
+            crop,
+            pixels: patch_pixels(images, &crop, opts.depth_norm),
+            poses: Vec::with_capacity(1 + CENTRED_AT_CENTRE + CENTRED_NEAR),
+            kinds: Vec::with_capacity(1 + CENTRED_AT_CENTRE + CENTRED_NEAR),
+            robustness: Vec::new(),
+        };
+        let mut push = |q: GraspPose, kind: PoseKind| {
+            let (u, v) = crop.to_patch(q.x, q.y);
+            if (0.0..=last).contains(&u) && (0.0..=last).contains(&v) {
+                s.poses.push((u as f32, v as f32, q.theta as f32, u8::from(exact.positive(q.x, q.y, q.theta))));
+                s.kinds.push(kind as u8);
+            }
+        };
+        push(p, PoseKind::Proposed);
+        for _ in 0..CENTRED_AT_CENTRE {
+            push(GraspPose::new(p.x, p.y, rng.range(0.0, std::f64::consts::PI)), PoseKind::Centre);
+        }
+        for _ in 0..CENTRED_NEAR {
+            let (r, a) = (HARD_WITHIN_PX * rng.unit().sqrt(), rng.range(0.0, 2.0 * std::f64::consts::PI));
+            let theta = rng.range(0.0, std::f64::consts::PI);
+            push(GraspPose::new(p.x + r * a.cos(), p.y + r * a.sin(), theta), PoseKind::Centre);
+        }
+        out.push(s);
+    }
+    Ok(out)
+}
+
+/// The most a proposed patch's plates may lack readings: the default detection method's share.
+const PROPOSED_MAX_HOLES: f64 = 0.3;
 
 /// Background patches with the poses `poses` draws for each crop (all [`PoseKind::Uniform`]).
 fn background_patches(
@@ -755,6 +848,15 @@ fn scene_samples(
                     Rng::new(opts.seed ^ (scene.id as u64).wrapping_mul(0xA24B_AED4_963E_E407) ^ 0xCE47);
                 samples.extend(centred_samples(&images, &exact, scene.fx, scene.id, opts, &mut centred_rng));
             }
+            if opts.proposed > 0 {
+                let mut proposed_rng =
+                    Rng::new(opts.seed ^ (scene.id as u64).wrapping_mul(0x9FB2_1C65_1E98_DF25) ^ 0x960F);
+                samples.extend(
+                    proposed_samples(&images, &exact, scene.fx, scene.id, opts, &mut proposed_rng).map_err(|e| {
+                        DatasetError::Exact { scene: scene.id, source: crate::exact::ExactError::GroundTruth(e) }
+                    })?,
+                );
+            }
             for s in &mut samples {
                 set_robustness(s, &exact);
             }
@@ -825,12 +927,14 @@ pub fn export(
         "tolerance": opts.tolerance,
         "pose_rule": pose_rule,
         "pose_robustness": "exact rule: share of the SPEC §3 poses within the tolerance of the pose (integer pixels within the px tolerance x grid angles within the degree tolerance) that are positive; > 0 exactly where pose_success is 1. Label rule: pose_success",
-        "pose_kinds": {"0": "label grid", "1": "uniform over the patch", "2": "SPEC §3 positive inside the patch", "3": "hard negative beside a positive (within 6 px, 30 degrees)", "4": "centred patch: at or within 6 px of its centre, uniform angle"},
+        "pose_kinds": {"0": "label grid", "1": "uniform over the patch", "2": "SPEC §3 positive inside the patch", "3": "hard negative beside a positive (within 6 px, 30 degrees)", "4": "centred patch: at or within 6 px of its centre, uniform angle", "5": "proposed patch: positive under SPEC §3 on the sensor depth"},
         "patch_classes": {"0": "negative label", "1": "positive label", "2": "background", "3": "centred on one pose as /classify cuts it"},
         "exact_pose_mix": "exact rule: half the patch's own poses (label grid or uniform), then SPEC §3 positives and hard negatives in turn",
         "max_poses_per_patch": opts.max_poses,
         "background_per_scene": opts.background,
         "centred_per_scene": if opts.rule == LabelRule::Exact { opts.centred } else { 0 },
+        "proposed_per_scene": if opts.rule == LabelRule::Exact { opts.proposed } else { 0 },
+        "proposed_rule": "patch_class 3 (both splits, exact rule only): sized and centred on a pose positive under SPEC §3 on the sensor depth (holes free, at most 30 % of the plates without a reading; a part of the mask drawn uniformly, then a pixel of it, then one of its positive angles), classed by exact geometry on the noise-free depth; its first pose is that pose (pose_kind 5), then the centred patches' further poses (pose_kind 4)",
         "centred_rule": "patch_class 3 (both splits, exact rule only): sized and centred on a pose drawn as the classifier's balanced accuracy draws them (half SPEC §3 positives, half negatives, half of those within 6 px of a graspable pixel); the first pose of the patch is that pose (pose_kind 2, 3 or 1), then 23 more at its centre and 8 within 6 px at uniform angles (pose_kind 4)",
         "background_rule": background_rule,
         "selection": opts.selection,
@@ -940,6 +1044,33 @@ mod tests {
         }
         assert!(seen.iter().all(|&n| n > 0), "every kind drawn: {seen:?}");
         assert!(pos * 5 > pos + neg && neg * 5 > pos + neg, "{pos} positive, {neg} negative poses");
+    }
+
+    #[test]
+    fn proposed_patches_centre_on_sensor_positives_classed_by_exact_geometry() {
+        let (scene, exact, images) = exact_scene();
+        let opts = Options { proposed: 30, ..Default::default() };
+        let samples = proposed_samples(&images, &exact, scene.fx, 1, &opts, &mut Rng::new(5)).unwrap();
+        assert_eq!(samples.len(), 30);
+        let gt = crate::ground_truth::Params { fx: scene.fx, ..Default::default() };
+        let mut classes = [0usize; 2];
+        for s in &samples {
+            assert_eq!(s.origin, Origin::Centred);
+            let (u, v, t, c) = s.poses[0];
+            assert_eq!(s.kinds[0], PoseKind::Proposed as u8);
+            assert!(s.kinds[1..].iter().all(|&k| k == PoseKind::Centre as u8));
+            let (x, y) = s.crop.to_image(u as f64, v as f64);
+            let (px, py) = (x.round() as u32, y.round() as u32);
+            // Positive on the sensor depth (the crop's centre is the pose's pixel) ...
+            assert!(crate::ground_truth::pose_positive(&images.depth, &gt, px, py, t as f64), "({x}, {y}, {t})");
+            // ... and classed by the noise-free depth.
+            assert_eq!(c == 1, exact.positive(x, y, t as f64));
+            classes[usize::from(c)] += 1;
+        }
+        // The sensor's errors make some of them false on this scene; most are right.
+        assert!(classes[0] > 0 && classes[1] > classes[0], "{classes:?}");
+        let again = proposed_samples(&images, &exact, scene.fx, 1, &opts, &mut Rng::new(5)).unwrap();
+        assert!(again.iter().zip(&samples).all(|(a, b)| a.poses == b.poses), "seeded");
     }
 
     #[test]

@@ -78,6 +78,10 @@ pub struct DatasetArgs {
     /// draws them (0 = none).
     #[arg(long, default_value_t = Options::default().centred)]
     centred: usize,
+    /// Proposed patches per scene with a noise-free depth (exact rule): each centred on a pose
+    /// the processor finds positive on the sensor depth, classed by exact geometry.
+    #[arg(long, default_value_t = Options::default().proposed)]
+    proposed: usize,
     /// How poses of scenes with a noise-free depth are classed: `exact` (default: SPEC §3 on
     /// the noise-free depth within --within-px / --within-deg, every pose) or `spec5` (SPEC §5's
     /// ±π/12 label rule, the export as it was). Scenes without one always use SPEC §5.
@@ -111,6 +115,7 @@ impl TryFrom<&DatasetArgs> for Options {
             max_poses: a.max_poses,
             background: a.background,
             centred: a.centred,
+            proposed: a.proposed,
             rule: a.label_rule.as_deref().and_then(LabelRule::from_name).unwrap_or_default(),
             tolerance: Tolerance { px: a.within_px, deg: a.within_deg },
             selection: Selection::from(&a.selection),

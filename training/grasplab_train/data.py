@@ -11,6 +11,8 @@ CHANNELS = {"ir,depth": [0, 1], "depth": [1]}
 HARD = 3
 # patch_class of a patch sized and centred on one pose as /classify cuts it (src/dataset.rs, Origin::Centred).
 CENTRED = 3
+# pose_kind of a proposed patch's pose: positive under SPEC §3 on the sensor depth (src/dataset.rs, PoseKind::Proposed).
+PROPOSED = 5
 
 
 def _roots(root) -> list[Path]:
@@ -72,6 +74,10 @@ class Split:
         first = torch.ones_like(self.pose_patch, dtype=torch.bool)
         first[1:] = self.pose_patch[1:] != self.pose_patch[:-1]
         self.centred_first = torch.nonzero(centred & first).flatten()
+        # The poses proposed by the processor on the sensor depth (what detection asks about), by class.
+        proposed = self.kind == PROPOSED
+        self.proposed_positive = torch.nonzero(proposed & (self.success == 1)).flatten()
+        self.proposed_negative = torch.nonzero(proposed & (self.success == 0)).flatten()
         # Per patch, where its positive / negative poses sit in `positive` / `negative` (both sorted by pose,
         # and poses are stored patch by patch), for drawing more poses of the same patch.
         n = len(self.patches)
@@ -130,14 +136,23 @@ def read_index(root: Path | list[Path]) -> dict:
 
 
 def balanced_batch(split: Split, size: int, gen: torch.Generator, hard_share: float | None = None,
-                   centred_share: float = 0.0) -> torch.Tensor:
+                   centred_share: float = 0.0, proposed_share: float = 0.0) -> torch.Tensor:
     """The thesis's sampler: a coin flip per sample picks the class, then a random pose of it.
 
     With `hard_share`, that share of the negatives is drawn from the hard negatives (where the export has any);
     without, negatives are drawn uniformly, so hard ones come in the export's own proportion. With
     `centred_share` (and centred patches in the export), that share of the batch is drawn the same way from the
-    poses of centred patches only.
+    poses of centred patches only, and with `proposed_share` a share from the proposed poses (`PROPOSED`).
     """
+    n_prop = (int(round(size * proposed_share))
+              if len(split.proposed_positive) and len(split.proposed_negative) else 0)
+    if n_prop:
+        coin = torch.rand(n_prop, generator=gen) < 0.5
+        n_pos = int(coin.sum())
+        pos = split.proposed_positive[torch.randint(len(split.proposed_positive), (n_pos,), generator=gen)]
+        neg = split.proposed_negative[torch.randint(len(split.proposed_negative), (n_prop - n_pos,), generator=gen)]
+        rest = balanced_batch(split, size - n_prop, gen, hard_share, centred_share * size / max(1, size - n_prop))
+        return torch.cat([pos, neg, rest])
     n_centred = int(round(size * centred_share)) if len(split.centred_positive) and len(split.centred_negative) else 0
     if n_centred:
         coin = torch.rand(n_centred, generator=gen) < 0.5

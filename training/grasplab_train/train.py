@@ -70,11 +70,11 @@ def evaluate(net: GraspNet, split: Split, idx: torch.Tensor, batch: int = 500) -
 
 
 def draw_batch(split: Split, size: int, gen: torch.Generator, extra_poses: int, hard_share: float | None = None,
-               centred_share: float = 0.0):
+               centred_share: float = 0.0, proposed_share: float = 0.0):
     """One training batch: `size` poses by the thesis's coin-flip sampler, `extra_poses` further coin-flip poses
     of each one's patch, and a random k x pi/2 rotation of each patch with its poses. Returns the pose indices
     [B, 1 + K], the patches [B, C, 224, 224] and the rotated poses [B, 1 + K, 3]."""
-    idx = balanced_batch(split, size, gen, hard_share, centred_share)
+    idx = balanced_batch(split, size, gen, hard_share, centred_share, proposed_share)
     extra = split.more_poses(split.pose_patch[idx], extra_poses, gen)
     all_idx = torch.cat([idx.unsqueeze(1), extra], dim=1)
     patches = split.patches[split.pose_patch[idx]].float()
@@ -170,6 +170,9 @@ def main(argv=None):
     ap.add_argument("--centred-share", type=float, default=0.5,
                     help="share of each batch drawn from the poses of centred patches (patch_class 3: cut around one "
                          "pose as /classify cuts it), where the export has them")
+    ap.add_argument("--proposed-share", type=float, default=0.0,
+                    help="share of each batch drawn, balanced by class, from the poses of proposed patches (pose_kind 5: "
+                         "positive on the sensor depth, classed by exact geometry; grasplab dataset --proposed N)")
     ap.add_argument("--graded-floor", type=float, default=0.0,
                     help=f"train a positive pose towards FLOOR + (1 - FLOOR) * min(1, robustness / {GRADED_FULL}) instead of 1, "
                          "its exact robustness from pose_robustness.npy (0: plain classes)")
@@ -233,7 +236,7 @@ def main(argv=None):
         for group in opt.param_groups:
             group["lr"] = lr
         all_idx, patches, poses = draw_batch(train, args.batch, gen, args.extra_poses, args.hard_share,
-                                             args.centred_share)
+                                             args.centred_share, args.proposed_share)
         if args.ir_augment > 0 and args.channels == "ir,depth":
             patches = augment_ir(patches, gen, args.ir_augment)
         target = graded_target(train.success[all_idx], train.robustness[all_idx], args.graded_floor)

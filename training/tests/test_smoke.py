@@ -14,7 +14,7 @@ import torch
 
 from grasplab_train import average, from_onnx, train
 from grasplab_train.average import training_batches
-from grasplab_train.data import Split, balanced_batch, read_index
+from grasplab_train.data import PROPOSED, Split, balanced_batch, read_index
 from grasplab_train.model import GraspNet, ServedModel, load_checkpoint, local_features, rotate
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -225,3 +225,24 @@ def test_local_features_start_as_the_same_function_and_read_along_the_axis():
     # theta and theta + pi read the same.
     flipped = local_features(fmap, torch.tensor([[[112.0, 120.0, np.pi]]]))[0, :, 0]
     assert torch.allclose(beside, flipped, atol=1e-6)
+
+
+def test_proposed_patches_are_exported_and_drawn_at_their_share(tmp_path):
+    run("synth", "--out", tmp_path / "scenes", "--scenes", "6", "--seed", "5", "--width", "320", "--height", "240")
+    run("import", tmp_path / "scenes", "--data", tmp_path / "store")
+    run("dataset", "--data", tmp_path / "store", "--out", tmp_path / "ds", "--val-fraction", "0.34",
+        "--proposed", "20", "--centred", "0", "--background", "0")
+    index = json.loads((tmp_path / "ds" / "index.json").read_text())
+    assert index["proposed_per_scene"] == 20
+    split = Split(tmp_path / "ds", "train", "depth")
+    proposed = split.kind == PROPOSED
+    # One proposed pose per proposed patch, its first, on a patch cut as /classify cuts it (class 3).
+    first = torch.ones_like(split.pose_patch, dtype=torch.bool)
+    first[1:] = split.pose_patch[1:] != split.pose_patch[:-1]
+    assert int(proposed.sum()) == int(np.sum(split.patch_class == 3)) >= 20
+    assert torch.all(first[proposed]) and np.all(split.patch_class[split.pose_patch[proposed].numpy()] == 3)
+    # The sensor's errors make some of them false (all of them on one scene of the six), most of them right.
+    assert 0 < len(split.proposed_negative) < len(split.proposed_positive)
+    batch = balanced_batch(split, 40, torch.Generator().manual_seed(0), proposed_share=0.5)
+    assert int(proposed[batch].sum()) == 20
+    assert int(proposed[balanced_batch(split, 40, torch.Generator().manual_seed(0))].sum()) < 20
