@@ -74,6 +74,7 @@ use crate::gripper::Gripper;
 use crate::ground_truth::{self, GRASPABLE_WITHIN_DEG, GRASPABLE_WITHIN_PX, graspable_near};
 use crate::imaging::{self, DepthImage};
 use crate::labels::{Label, LabelClass};
+use crate::multigrasp;
 use crate::patch::{self, DepthNorm, INPUT_SIZE};
 use crate::poses;
 use crate::rng::Rng;
@@ -440,24 +441,11 @@ pub fn centred_samples(
 ) -> Vec<Sample> {
     // The crop `/classify` cuts, by the same code.
     let shot = patch::Shot { depth: &images.depth, ir: images.ir.as_ref(), fx, gripper: opts.gripper };
-    let last = (INPUT_SIZE - 1) as f64;
     let half = opts.centred / 2;
     let drawn = exact.balanced_poses(half, opts.centred - half, rng);
     let mut out = Vec::with_capacity(drawn.len());
     for d in drawn {
-        let p = d.pose;
-        let Ok(crop) = shot.crop_at(p.x, p.y) else { continue };
-        let mut s = Sample {
-            scene,
-            positive: false,
-            origin: Origin::Centred,
-            label: NO_LABEL,
-            crop,
-            pixels: patch_pixels(images, &crop, opts.depth_norm),
-            poses: Vec::with_capacity(1 + CENTRED_AT_CENTRE + CENTRED_NEAR),
-            kinds: Vec::with_capacity(1 + CENTRED_AT_CENTRE + CENTRED_NEAR),
-            robustness: Vec::new(),
-        };
+        let Ok(crop) = shot.crop_at(d.pose.x, d.pose.y) else { continue };
         let first = if d.positive {
             PoseKind::Positive
         } else if d.hard {
@@ -465,32 +453,60 @@ pub fn centred_samples(
         } else {
             PoseKind::Uniform
         };
-        let mut push = |q: GraspPose, kind: PoseKind| {
-            let (u, v) = crop.to_patch(q.x, q.y);
-            if (0.0..=last).contains(&u) && (0.0..=last).contains(&v) {
-                s.poses.push((u as f32, v as f32, q.theta as f32, u8::from(exact.positive(q.x, q.y, q.theta))));
-                s.kinds.push(kind as u8);
-            }
-        };
-        push(p, first);
-        for _ in 0..CENTRED_AT_CENTRE {
-            push(GraspPose::new(p.x, p.y, rng.range(0.0, std::f64::consts::PI)), PoseKind::Centre);
-        }
-        for _ in 0..CENTRED_NEAR {
-            let (r, a) = (HARD_WITHIN_PX * rng.unit().sqrt(), rng.range(0.0, 2.0 * std::f64::consts::PI));
-            let theta = rng.range(0.0, std::f64::consts::PI);
-            push(GraspPose::new(p.x + r * a.cos(), p.y + r * a.sin(), theta), PoseKind::Centre);
-        }
-        out.push(s);
+        out.push(centred_patch(images, exact, scene, crop, (d.pose, first), opts, rng));
     }
     out
 }
 
+/// A patch cut at `crop` around the pose `first` (with its kind): that pose, then
+/// [`CENTRED_AT_CENTRE`] more at its centre and [`CENTRED_NEAR`] within [`HARD_WITHIN_PX`], at
+/// uniform angles, all classed by exact geometry.
+fn centred_patch(
+    images: &SceneImages,
+    exact: &ExactLabels,
+    scene: i64,
+    crop: patch::Crop,
+    first: (GraspPose, PoseKind),
+    opts: &Options,
+    rng: &mut Rng,
+) -> Sample {
+    let last = (INPUT_SIZE - 1) as f64;
+    let mut s = Sample {
+        scene,
+        positive: false,
+        origin: Origin::Centred,
+        label: NO_LABEL,
+        crop,
+        pixels: patch_pixels(images, &crop, opts.depth_norm),
+        poses: Vec::with_capacity(1 + CENTRED_AT_CENTRE + CENTRED_NEAR),
+        kinds: Vec::with_capacity(1 + CENTRED_AT_CENTRE + CENTRED_NEAR),
+        robustness: Vec::new(),
+    };
+    let mut push = |q: GraspPose, kind: PoseKind| {
+        let (u, v) = crop.to_patch(q.x, q.y);
+        if (0.0..=last).contains(&u) && (0.0..=last).contains(&v) {
+            s.poses.push((u as f32, v as f32, q.theta as f32, u8::from(exact.positive(q.x, q.y, q.theta))));
+            s.kinds.push(kind as u8);
+        }
+    };
+    let (p, kind) = first;
+    push(p, kind);
+    for _ in 0..CENTRED_AT_CENTRE {
+        push(GraspPose::new(p.x, p.y, rng.range(0.0, std::f64::consts::PI)), PoseKind::Centre);
+    }
+    for _ in 0..CENTRED_NEAR {
+        let (r, a) = (HARD_WITHIN_PX * rng.unit().sqrt(), rng.range(0.0, 2.0 * std::f64::consts::PI));
+        let theta = rng.range(0.0, std::f64::consts::PI);
+        push(GraspPose::new(p.x + r * a.cos(), p.y + r * a.sin(), theta), PoseKind::Centre);
+    }
+    s
+}
+
 /// `opts.proposed` patches of one scene under [`LabelRule::Exact`], each sized and centred as
-/// `/classify` cuts it on a pose that the processor finds positive on the **sensor** depth, a
-/// part (connected region of its mask) drawn first
-/// (holes free, at most [`PROPOSED_MAX_HOLES`] of the plates without a reading): what the default
-/// detection method proposes and asks the network to rank. A sensor's errors make many of them
+/// `/classify` cuts it on a pose that the processor finds positive on the **sensor** depth
+/// (holes free, at most [`multigrasp::DEFAULT_HOLE_SHARE`] of the plates without a reading), a
+/// part (connected region of its mask) drawn first: what the default detection method proposes
+/// and asks the network to rank. A sensor's errors make many of them
 /// false; each is classed by exact geometry on the noise-free depth, as detection is measured.
 /// Each patch holds its pose ([`PoseKind::Proposed`]) and the centred patches' further poses.
 pub fn proposed_samples(
@@ -513,7 +529,6 @@ pub fn proposed_samples(
         }
     }
     let shot = patch::Shot { depth: &images.depth, ir: images.ir.as_ref(), fx, gripper: opts.gripper };
-    let last = (INPUT_SIZE - 1) as f64;
     let mut out = Vec::with_capacity(opts.proposed);
     let w = truth.width as usize;
     for _ in 0..opts.proposed * 4 {
@@ -527,44 +542,14 @@ pub fn proposed_samples(
         let Some(&theta) = angles.get(rng.below(angles.len().max(1))) else { continue };
         let p = GraspPose::new(x as f64, y as f64, theta);
         let holes = ground_truth::check_pose(&images.depth, &gt, p.x, p.y, p.theta).holes;
-        if holes.is_none_or(|h| h > PROPOSED_MAX_HOLES) {
+        if holes.is_none_or(|h| h > multigrasp::DEFAULT_HOLE_SHARE) {
             continue;
         }
         let Ok(crop) = shot.crop_at(p.x, p.y) else { continue };
-        let mut s = Sample {
-            scene,
-            positive: false,
-            origin: Origin::Centred,
-            label: NO_LABEL,
-            crop,
-            pixels: patch_pixels(images, &crop, opts.depth_norm),
-            poses: Vec::with_capacity(1 + CENTRED_AT_CENTRE + CENTRED_NEAR),
-            kinds: Vec::with_capacity(1 + CENTRED_AT_CENTRE + CENTRED_NEAR),
-            robustness: Vec::new(),
-        };
-        let mut push = |q: GraspPose, kind: PoseKind| {
-            let (u, v) = crop.to_patch(q.x, q.y);
-            if (0.0..=last).contains(&u) && (0.0..=last).contains(&v) {
-                s.poses.push((u as f32, v as f32, q.theta as f32, u8::from(exact.positive(q.x, q.y, q.theta))));
-                s.kinds.push(kind as u8);
-            }
-        };
-        push(p, PoseKind::Proposed);
-        for _ in 0..CENTRED_AT_CENTRE {
-            push(GraspPose::new(p.x, p.y, rng.range(0.0, std::f64::consts::PI)), PoseKind::Centre);
-        }
-        for _ in 0..CENTRED_NEAR {
-            let (r, a) = (HARD_WITHIN_PX * rng.unit().sqrt(), rng.range(0.0, 2.0 * std::f64::consts::PI));
-            let theta = rng.range(0.0, std::f64::consts::PI);
-            push(GraspPose::new(p.x + r * a.cos(), p.y + r * a.sin(), theta), PoseKind::Centre);
-        }
-        out.push(s);
+        out.push(centred_patch(images, exact, scene, crop, (p, PoseKind::Proposed), opts, rng));
     }
     Ok(out)
 }
-
-/// The most a proposed patch's plates may lack readings: the default detection method's share.
-const PROPOSED_MAX_HOLES: f64 = 0.3;
 
 /// Background patches with the poses `poses` draws for each crop (all [`PoseKind::Uniform`]).
 fn background_patches(

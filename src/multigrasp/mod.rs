@@ -101,7 +101,9 @@ pub const DEFAULT_NMS_DEG: f64 = 30.0;
 /// counting holes as free space put 7 of the 10 best grasps off the objects, onto plates over
 /// dropouts, and counting them as blocking cost a quarter of the parts covered on synthetic
 /// scenes; a bounded share keeps both (9 of 10 on objects, coverage 0.60).
-pub const DEFAULT_HOLES: HolePolicy = HolePolicy::Share(0.3);
+pub const DEFAULT_HOLES: HolePolicy = HolePolicy::Share(DEFAULT_HOLE_SHARE);
+/// The share of [`DEFAULT_HOLES`]: at most this much of a plate's pixels without a reading.
+pub const DEFAULT_HOLE_SHARE: f64 = 0.3;
 
 /// The exact method's edge margin unless told otherwise, in pixels: poses that stay positive
 /// with their centre's depth taken as the farthest reading within this distance
