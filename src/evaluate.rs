@@ -503,6 +503,10 @@ pub enum Detector {
     /// The baseline: the ground-truth processor on the sensor depth (SPEC §3 as it stands),
     /// its positive poses in a seeded random order with the default suppression, `top_k` of them.
     GroundTruthOnSensor,
+    /// `multigrasp::run`'s grasps put in the best order the noise-free depth allows, the
+    /// correct ones first: the ceiling of any ranking of what the method returns. Only where a
+    /// noise-free depth exists.
+    BestOrder(multigrasp::Options),
 }
 
 /// How well a detector's grasps hold up against the noise-free depth (SPEC §9).
@@ -523,6 +527,10 @@ pub struct DetectionQuality {
     pub covered: (usize, usize),
     /// Mean time per scene, milliseconds.
     pub ms_per_scene: f64,
+    /// How well the network's score separates the correct grasps from the others among those
+    /// returned: the area under its ROC curve (0.5 is chance), over all scenes; `None` for a
+    /// detector without scores or where one class is missing.
+    pub score_roc_area: Option<f64>,
 }
 
 impl DetectionQuality {
@@ -544,15 +552,69 @@ impl DetectionQuality {
 }
 
 impl Detector {
-    /// The grasps this detector finds on a shot, best first (`seed` orders the baseline).
-    pub fn find(&self, model: &Model, shot: &Shot, seed: u64) -> Result<Vec<GraspPose>, multigrasp::DetectError> {
+    /// The grasps this detector finds on a shot, best first (`seed` orders the baseline), each
+    /// with the network's score where the detector has one. [`Detector::BestOrder`] answers in
+    /// the method's order here; [`detection_quality`] reorders it.
+    pub fn find_scored(
+        &self,
+        model: &Model,
+        shot: &Shot,
+        seed: u64,
+    ) -> Result<Vec<(GraspPose, Option<f32>)>, multigrasp::DetectError> {
         Ok(match self {
-            Self::Multigrasp(opts) => {
-                multigrasp::run(model, shot, opts)?.grasps.iter().map(|g| GraspPose::new(g.x, g.y, g.theta)).collect()
+            Self::Multigrasp(opts) | Self::BestOrder(opts) => multigrasp::run(model, shot, opts)?
+                .grasps
+                .iter()
+                .map(|g| (GraspPose::new(g.x, g.y, g.theta), Some(g.score)))
+                .collect(),
+            Self::GroundTruthOnSensor => {
+                ground_truth_on_sensor(shot, multigrasp::DEFAULT_TOP_K, seed)?.into_iter().map(|p| (p, None)).collect()
             }
-            Self::GroundTruthOnSensor => ground_truth_on_sensor(shot, multigrasp::DEFAULT_TOP_K, seed)?,
         })
     }
+
+    /// [`Detector::find_scored`]'s poses.
+    pub fn find(&self, model: &Model, shot: &Shot, seed: u64) -> Result<Vec<GraspPose>, multigrasp::DetectError> {
+        Ok(self.find_scored(model, shot, seed)?.into_iter().map(|(p, _)| p).collect())
+    }
+
+    /// Whether the detector needs the noise-free depth to order its grasps.
+    pub fn needs_reference(&self) -> bool {
+        matches!(self, Self::BestOrder(_))
+    }
+}
+
+/// The area under the ROC curve of `scored` (score, correct) pairs: the chance that a correct
+/// one outscores an incorrect one, ties counting half; `None` without both.
+pub fn roc_area(scored: &[(f32, bool)]) -> Option<f64> {
+    let mut sorted = scored.to_vec();
+    sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (pos, neg) = (sorted.iter().filter(|s| s.1).count(), sorted.iter().filter(|s| !s.1).count());
+    if pos == 0 || neg == 0 {
+        return None;
+    }
+    // Over runs of equal scores: each correct one beats the incorrect ones below the run and
+    // ties with those in it.
+    let (mut wins, mut below, mut i) = (0.0f64, 0usize, 0usize);
+    while i < sorted.len() {
+        let j = i + sorted[i..].iter().take_while(|s| s.0 == sorted[i].0).count();
+        let run_pos = sorted[i..j].iter().filter(|s| s.1).count();
+        let run_neg = j - i - run_pos;
+        wins += run_pos as f64 * (below as f64 + 0.5 * run_neg as f64);
+        below += run_neg;
+        i = j;
+    }
+    Some(wins / (pos * neg) as f64)
+}
+
+/// `items` with those `right` says are correct first, each group in its own order.
+fn right_first<T: Copy>(items: &[T], right: &[bool]) -> Vec<T> {
+    let (mut yes, mut no): (Vec<T>, Vec<T>) = (Vec::new(), Vec::new());
+    for (&item, &r) in items.iter().zip(right) {
+        if r { yes.push(item) } else { no.push(item) }
+    }
+    yes.extend(no);
+    yes
 }
 
 /// What grasps on one scene are measured against: its noise-free depth and the graspable
@@ -576,15 +638,36 @@ impl<'a> Reference<'a> {
     }
 }
 
+impl Reference<'_> {
+    /// For each grasp, the positive pixel within the tolerance that makes it correct, if any.
+    fn hits(&self, grasps: &[GraspPose]) -> Vec<Option<(u32, u32)>> {
+        grasps
+            .par_iter()
+            .map(|g| {
+                ground_truth::positive_near(
+                    self.clean,
+                    self.gt,
+                    g.x,
+                    g.y,
+                    g.theta,
+                    GRASPABLE_WITHIN_PX,
+                    GRASPABLE_WITHIN_DEG,
+                )
+            })
+            .collect()
+    }
+}
+
 /// Scores grasps found on one scene against its reference and adds them to `q`.
 pub fn score_detection(q: &mut DetectionQuality, reference: &Reference, grasps: &[GraspPose]) {
-    let (clean, gt, label, parts) = (reference.clean, reference.gt, &reference.label, reference.parts);
-    let hits: Vec<Option<(u32, u32)>> = grasps
-        .par_iter()
-        .map(|g| ground_truth::positive_near(clean, gt, g.x, g.y, g.theta, GRASPABLE_WITHIN_PX, GRASPABLE_WITHIN_DEG))
-        .collect();
+    score_hits(q, reference, &reference.hits(grasps));
+}
+
+/// [`score_detection`] with each grasp's hit already found, best grasp first.
+fn score_hits(q: &mut DetectionQuality, reference: &Reference, hits: &[Option<(u32, u32)>]) {
+    let (clean, label, parts) = (reference.clean, &reference.label, reference.parts);
     q.scenes += 1;
-    q.returned += grasps.len();
+    q.returned += hits.len();
     q.correct += hits.iter().flatten().count();
     for (i, &k) in PRECISION_AT.iter().enumerate() {
         let top = &hits[..k.min(hits.len())];
@@ -645,6 +728,7 @@ pub fn detection_quality(
     let mut out: Vec<DetectionQuality> =
         detectors.iter().map(|(name, _)| DetectionQuality { name: name.clone(), ..Default::default() }).collect();
     let mut elapsed = vec![0.0f64; detectors.len()];
+    let mut scored: Vec<Vec<(f32, bool)>> = vec![Vec::new(); detectors.len()];
     for &id in scene_ids {
         let info = store.scene(id)?;
         let Some(clean) = store.clean_depth(&info)? else { continue };
@@ -655,13 +739,25 @@ pub fn detection_quality(
         let reference = Reference::new(&clean, &gt).map_err(|e| detect_err(e.into()))?;
         for (k, (_, detector)) in detectors.iter().enumerate() {
             let started = std::time::Instant::now();
-            let grasps = detector.find(model, &shot, id as u64).map_err(detect_err)?;
+            let found = detector.find_scored(model, &shot, id as u64).map_err(detect_err)?;
             elapsed[k] += started.elapsed().as_secs_f64() * 1e3;
-            score_detection(&mut out[k], &reference, &grasps);
+            let grasps: Vec<GraspPose> = found.iter().map(|f| f.0).collect();
+            let mut hits = reference.hits(&grasps);
+            for (f, h) in found.iter().zip(&hits) {
+                if let Some(score) = f.1 {
+                    scored[k].push((score, h.is_some()));
+                }
+            }
+            if detector.needs_reference() {
+                let right: Vec<bool> = hits.iter().map(Option::is_some).collect();
+                hits = right_first(&hits, &right);
+            }
+            score_hits(&mut out[k], &reference, &hits);
         }
     }
-    for (q, ms) in out.iter_mut().zip(elapsed) {
+    for ((q, ms), scored) in out.iter_mut().zip(elapsed).zip(&scored) {
         q.ms_per_scene = if q.scenes == 0 { 0.0 } else { ms / q.scenes as f64 };
+        q.score_roc_area = roc_area(scored);
     }
     Ok(out)
 }
@@ -674,12 +770,13 @@ pub fn format_detection(rows: &[DetectionQuality]) -> String {
         out,
         "Detection on {scenes} scenes against the noise-free depth (SPEC §9: correct within 2 px and 10°):"
     );
-    let _ = writeln!(out, "| detector | P@1 | P@5 | P@10 | precision | coverage | returned | ms/scene |");
-    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|");
+    let _ =
+        writeln!(out, "| detector | P@1 | P@5 | P@10 | precision | coverage | returned | score ROC area | ms/scene |");
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|");
     for r in rows {
         let _ = writeln!(
             out,
-            "| {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} ({} of {}) | {} | {:.0} |",
+            "| {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} ({} of {}) | {} | {} | {:.0} |",
             r.name,
             r.precision_at(0),
             r.precision_at(1),
@@ -689,6 +786,7 @@ pub fn format_detection(rows: &[DetectionQuality]) -> String {
             r.covered.0,
             r.covered.1,
             r.returned,
+            r.score_roc_area.map_or("–".to_string(), |a| format!("{a:.2}")),
             r.ms_per_scene
         );
     }
@@ -884,6 +982,23 @@ pub fn format_balanced(rows: &[Balanced]) -> String {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn roc_area_is_the_chance_a_correct_grasp_outscores_a_wrong_one() {
+        use super::roc_area;
+        assert_eq!(roc_area(&[(0.9, true), (0.8, true), (0.2, false)]), Some(1.0));
+        assert_eq!(roc_area(&[(0.1, true), (0.8, false), (0.9, false)]), Some(0.0));
+        assert_eq!(roc_area(&[(0.5, true), (0.5, false)]), Some(0.5));
+        // One of two correct ones beats the wrong one, the other ties with it.
+        assert_eq!(roc_area(&[(0.9, true), (0.4, true), (0.4, false)]), Some(0.75));
+        assert_eq!(roc_area(&[(0.9, true)]), None);
+    }
+
+    #[test]
+    fn the_best_order_puts_correct_grasps_first_and_keeps_each_group_in_order() {
+        let order = super::right_first(&[1, 2, 3, 4, 5], &[false, true, false, true, true]);
+        assert_eq!(order, vec![2, 4, 5, 1, 3]);
+    }
+
     use super::*;
 
     /// A scene whose Table 3.1 counts at 0.9 are `tp`, `fp`, `fn_`, `tn` (Table 3.2: all right).

@@ -211,6 +211,10 @@ fn detectors() -> Vec<(String, Detector)> {
             ),
             Detector::Multigrasp(exact(Ranking::Product, default)),
         ),
+        (
+            "exact (default), its grasps in the best order (the ceiling of any ranking)".into(),
+            Detector::BestOrder(exact(Ranking::Product, default)),
+        ),
         ("exact, rank network, holes share ≤ 0.3".into(), Detector::Multigrasp(exact(Ranking::Network, default))),
         ("exact, rank robustness, holes share ≤ 0.3".into(), Detector::Multigrasp(exact(Ranking::Geometry, default))),
         ("exact, holes free".into(), Detector::Multigrasp(exact(Ranking::Product, HolePolicy::Free))),
@@ -240,7 +244,7 @@ fn eval_frame(a: &EvalArgs, frame: &std::path::Path, background: &std::path::Pat
     }
     let shot = Shot { depth: &depth, ir: None, fx: a.camera.fx, gripper: Gripper::default() };
     println!("{}: the 10 best grasps on an object (≥ 15 mm nearer than the empty bin):", frame.display());
-    for (name, detector) in detectors() {
+    for (name, detector) in detectors().into_iter().filter(|(_, d)| !d.needs_reference()) {
         let started = Instant::now();
         let grasps = detector.find(&model, &shot, 1).plain()?;
         let (on, of) = evaluate::on_objects(&shot, &empty, &grasps, 10);
