@@ -312,6 +312,8 @@ def main(argv=None):
             "sampler": "coin flip per sample for the class, random rotation by k*pi/2; "
             f"{args.extra_poses} further coin-flip poses of each sampled patch share its trunk run; "
             f"{args.centred_share:.0%} of each batch from the poses of centred patches (where the export has them); "
+            + (f"{args.proposed_share:.0%} from the proposed patches' poses (positive on the sensor depth), balanced "
+               "by class; " if args.proposed_share > 0 else "")
             + (f"{args.hard_share:.0%} of the negatives drawn from the hard negatives" if args.hard_share is not None
                else "negatives drawn uniformly (hard negatives in the export's proportion)")
             + (f"; the IR of {args.ir_augment:.0%} of each batch given another look (augment_ir: exposure curve, "
