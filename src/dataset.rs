@@ -504,7 +504,7 @@ fn centred_patch(
 
 /// `opts.proposed` patches of one scene under [`LabelRule::Exact`], each sized and centred as
 /// `/classify` cuts it on a pose that the processor finds positive on the **sensor** depth
-/// (holes free, at most [`multigrasp::DEFAULT_HOLE_SHARE`] of the plates without a reading), a
+/// (holes free, as few plate pixels without a reading as [`multigrasp::DEFAULT_HOLES`] allows), a
 /// part (connected region of its mask) drawn first: what the default detection method proposes
 /// and asks the network to rank. A sensor's errors make many of them
 /// false; each is classed by exact geometry on the noise-free depth, as detection is measured.
@@ -542,7 +542,7 @@ pub fn proposed_samples(
         let Some(&theta) = angles.get(rng.below(angles.len().max(1))) else { continue };
         let p = GraspPose::new(x as f64, y as f64, theta);
         let holes = ground_truth::check_pose(&images.depth, &gt, p.x, p.y, p.theta).holes;
-        if holes.is_none_or(|h| h > multigrasp::DEFAULT_HOLE_SHARE) {
+        if !multigrasp::DEFAULT_HOLES.allows(holes) {
             continue;
         }
         let Ok(crop) = shot.crop_at(p.x, p.y) else { continue };
@@ -919,7 +919,7 @@ pub fn export(
         "background_per_scene": opts.background,
         "centred_per_scene": if opts.rule == LabelRule::Exact { opts.centred } else { 0 },
         "proposed_per_scene": if opts.rule == LabelRule::Exact { opts.proposed } else { 0 },
-        "proposed_rule": "patch_class 3 (both splits, exact rule only): sized and centred on a pose positive under SPEC §3 on the sensor depth (holes free, at most 30 % of the plates without a reading; a part of the mask drawn uniformly, then a pixel of it, then one of its positive angles), classed by exact geometry on the noise-free depth; its first pose is that pose (pose_kind 5), then the centred patches' further poses (pose_kind 4)",
+        "proposed_rule": format!("patch_class 3 (both splits, exact rule only): sized and centred on a pose positive under SPEC §3 on the sensor depth (holes free, at most {:.0} % of the plates without a reading; a part of the mask drawn uniformly, then a pixel of it, then one of its positive angles), classed by exact geometry on the noise-free depth; its first pose is that pose (pose_kind 5), then the centred patches' further poses (pose_kind 4)", multigrasp::DEFAULT_HOLE_SHARE * 100.0),
         "centred_rule": "patch_class 3 (both splits, exact rule only): sized and centred on a pose drawn as the classifier's balanced accuracy draws them (half SPEC §3 positives, half negatives, half of those within 6 px of a graspable pixel); the first pose of the patch is that pose (pose_kind 2, 3 or 1), then 23 more at its centre and 8 within 6 px at uniform angles (pose_kind 4)",
         "background_rule": background_rule,
         "selection": opts.selection,

@@ -54,7 +54,7 @@ impl HolePolicy {
     }
 
     /// Whether a pose with this share of plate pixels without a reading may be proposed.
-    fn allows(self, holes: Option<f64>) -> bool {
+    pub fn allows(self, holes: Option<f64>) -> bool {
         match self {
             Self::Share(max) => holes.is_some_and(|h| h <= max),
             Self::Free | Self::Unknown => true,
