@@ -216,11 +216,7 @@ impl Report {
                 f.push(v);
             }
         }
-        let bounds = |v: &mut Vec<f64>| -> [f64; 2] {
-            v.sort_by(f64::total_cmp);
-            let last = v.len() - 1;
-            [v[(0.025 * last as f64).round() as usize], v[(0.975 * last as f64).round() as usize]]
-        };
+        let bounds = |v: &mut Vec<f64>| percentile_bounds(v);
         let [p, r, a, e, na] = &mut figures;
         Some(Interval {
             precision: bounds(p),
@@ -867,6 +863,26 @@ impl BalancedCounts {
     }
 }
 
+/// Pixels around a pose's centre searched for a reading when telling whether the sensor saw
+/// it: the window a patch's reference depth starts from (`patch`).
+pub const CENTRE_READ_PX: i64 = 2;
+
+/// One scene's share of a [`Balanced`] row, at the first of [`BALANCED_THRESHOLDS`].
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct SceneBalanced {
+    /// The scene.
+    pub scene: i64,
+    /// Its name.
+    pub name: String,
+    /// Its counts at 0.5.
+    pub counts: BalancedCounts,
+    /// Its positives with no sensor reading within [`CENTRE_READ_PX`] of their centre: grasps
+    /// on parts the sensor lost.
+    pub unread_positives: u64,
+    /// Those of them scored below 0.5.
+    pub unread_missed: u64,
+}
+
 /// The balanced accuracy of one folder (or of all, `folder` "all").
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct Balanced {
@@ -876,6 +892,43 @@ pub struct Balanced {
     pub scenes: usize,
     /// Counts at each of [`BALANCED_THRESHOLDS`].
     pub counts: [BalancedCounts; 2],
+    /// Positives with no sensor reading within [`CENTRE_READ_PX`] of their centre.
+    pub unread_positives: u64,
+    /// The balanced accuracy at 0.5 as a 95 % interval over [`BOOTSTRAP_REPLICATES`]
+    /// resamplings of the scenes (a family's figure rests on a few scenes, and one whose only
+    /// graspable part the sensor lost moves it by points); `None` under two scenes.
+    pub interval: Option<[f64; 2]>,
+    /// Each scene's counts at 0.5, in the order measured (scenes that drew poses).
+    pub per_scene: Vec<SceneBalanced>,
+}
+
+impl Balanced {
+    /// The 95 % scene-bootstrap interval of the balanced accuracy at 0.5 of `per_scene`
+    /// (seeded, so a report always gives the same); `None` under two scenes.
+    fn bootstrap(per_scene: &[SceneBalanced]) -> Option<[f64; 2]> {
+        let n = per_scene.len();
+        if n < 2 {
+            return None;
+        }
+        let mut rng = Rng::new(0xBA1A_5EED);
+        let mut v: Vec<f64> = (0..BOOTSTRAP_REPLICATES)
+            .map(|_| {
+                let mut c = BalancedCounts::default();
+                for _ in 0..n {
+                    c.add(&per_scene[rng.below(n)].counts);
+                }
+                c.balanced_accuracy()
+            })
+            .collect();
+        Some(percentile_bounds(&mut v))
+    }
+}
+
+/// The 2.5th and 97.5th percentiles of `v` (sorted here): a 95 % bootstrap interval.
+fn percentile_bounds(v: &mut [f64]) -> [f64; 2] {
+    v.sort_by(f64::total_cmp);
+    let last = v.len().saturating_sub(1) as f64;
+    [v[(0.025 * last).round() as usize], v[(0.975 * last).round() as usize]]
 }
 
 /// The classifier's balanced accuracy on poses sampled by exact geometry (SPEC §9), per folder
@@ -896,6 +949,7 @@ pub fn balanced_accuracy(
         folder: folder.to_string(),
         scenes: 0,
         counts: BALANCED_THRESHOLDS.map(|threshold| BalancedCounts { threshold, ..Default::default() }),
+        ..Default::default()
     };
     for (done, &id) in scene_ids.iter().enumerate() {
         let info = store.scene(id)?;
@@ -916,10 +970,18 @@ pub fn balanced_accuracy(
             crate::scoring::classify(model, &shot, &poses).map_err(|e| EvalError::Model { scene: id, source: e })?;
         let row = by_folder.entry(info.folder.clone()).or_insert_with(|| empty(&info.folder));
         row.scenes += 1;
-        for (k, &t) in BALANCED_THRESHOLDS.iter().enumerate() {
-            let c = &mut row.counts[k];
+        let unread: Vec<bool> = drawn
+            .iter()
+            .map(|d| d.positive && !images.depth.reads_within(d.pose.x, d.pose.y, CENTRE_READ_PX))
+            .collect();
+        let unread_positives = unread.iter().filter(|&&u| u).count() as u64;
+        let unread_missed =
+            unread.iter().zip(&scores).filter(|&(&u, &p)| u && (p as f64) < BALANCED_THRESHOLDS[0]).count() as u64;
+        row.unread_positives += unread_positives;
+        let mut mine = BALANCED_THRESHOLDS.map(|threshold| BalancedCounts { threshold, ..Default::default() });
+        for c in &mut mine {
             for (d, &p) in drawn.iter().zip(&scores) {
-                let yes = p as f64 >= t;
+                let yes = p as f64 >= c.threshold;
                 match (d.positive, yes) {
                     (true, true) => c.tp += 1,
                     (true, false) => c.fn_ += 1,
@@ -932,6 +994,20 @@ pub fn balanced_accuracy(
                 }
             }
         }
+        for (total, c) in row.counts.iter_mut().zip(&mine) {
+            total.add(c);
+        }
+        let counts = mine[0];
+        // A scene without a positive draws no pose: it has no balanced accuracy of its own.
+        if !drawn.is_empty() {
+            row.per_scene.push(SceneBalanced {
+                scene: id,
+                name: info.name.clone(),
+                counts,
+                unread_positives,
+                unread_missed,
+            });
+        }
         progress(done + 1, scene_ids.len());
     }
     let mut rows: Vec<Balanced> = by_folder.into_values().collect();
@@ -939,11 +1015,16 @@ pub fn balanced_accuracy(
         let mut all = empty("all");
         for r in &rows {
             all.scenes += r.scenes;
+            all.unread_positives += r.unread_positives;
+            all.per_scene.extend(r.per_scene.iter().cloned());
             for k in 0..BALANCED_THRESHOLDS.len() {
                 all.counts[k].add(&r.counts[k]);
             }
         }
         rows.push(all);
+    }
+    for r in &mut rows {
+        r.interval = Balanced::bootstrap(&r.per_scene);
     }
     Ok(rows)
 }
@@ -957,14 +1038,14 @@ pub fn format_balanced(rows: &[Balanced]) -> String {
     );
     let _ = writeln!(
         out,
-        "| folder | scenes | poses | BA@0.5 | recall@0.5 | specificity@0.5 | hard spec.@0.5 | BA@0.9 | recall@0.9 | specificity@0.9 |"
+        "| folder | scenes | poses | BA@0.5 | recall@0.5 | specificity@0.5 | hard spec.@0.5 | BA@0.9 | recall@0.9 | specificity@0.9 | BA@0.5, 95 % over scenes | positives unread |"
     );
-    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|");
     for r in rows {
         let (a, b) = (&r.counts[0], &r.counts[1]);
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
+            "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {:.3} |",
             r.folder,
             r.scenes,
             a.tp + a.fn_ + a.tn + a.fp,
@@ -974,7 +1055,49 @@ pub fn format_balanced(rows: &[Balanced]) -> String {
             a.hard_specificity(),
             b.balanced_accuracy(),
             b.recall(),
-            b.specificity()
+            b.specificity(),
+            r.interval.map_or("–".to_string(), |[lo, hi]| format!("{lo:.3}–{hi:.3}")),
+            r.unread_positives as f64 / (a.tp + a.fn_).max(1) as f64,
+        );
+    }
+    let _ = writeln!(
+        out,
+        "(positives unread: the share of positives with no sensor reading within {CENTRE_READ_PX} px of their centre, \
+         on parts the sensor lost)"
+    );
+    out
+}
+
+/// Each scene's balanced accuracy at 0.5, one row per scene, worst first: where a folder's
+/// figure comes from.
+pub fn format_balanced_scenes(rows: &[Balanced]) -> String {
+    let mut scenes: Vec<(&str, &SceneBalanced)> = rows
+        .iter()
+        .filter(|r| r.folder != "all" || rows.len() == 1)
+        .flat_map(|r| r.per_scene.iter().map(move |s| (r.folder.as_str(), s)))
+        .collect();
+    scenes.sort_by(|a, b| a.1.counts.balanced_accuracy().total_cmp(&b.1.counts.balanced_accuracy()));
+    let mut out = String::new();
+    let _ = writeln!(out, "Balanced accuracy at 0.5 per scene, worst first:");
+    let _ = writeln!(
+        out,
+        "| scene | name | folder | BA@0.5 | recall@0.5 | specificity@0.5 | positives | missed | missed unread |"
+    );
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|");
+    for (folder, s) in scenes {
+        let c = &s.counts;
+        let _ = writeln!(
+            out,
+            "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {} | {} | {} |",
+            s.scene,
+            s.name,
+            folder,
+            c.balanced_accuracy(),
+            c.recall(),
+            c.specificity(),
+            c.tp + c.fn_,
+            c.fn_,
+            s.unread_missed,
         );
     }
     out
@@ -991,6 +1114,22 @@ mod tests {
         // One of two correct ones beats the wrong one, the other ties with it.
         assert_eq!(roc_area(&[(0.9, true), (0.4, true), (0.4, false)]), Some(0.75));
         assert_eq!(roc_area(&[(0.9, true)]), None);
+    }
+
+    #[test]
+    fn the_balanced_interval_resamples_scenes() {
+        use super::{Balanced, BalancedCounts, SceneBalanced};
+        let scene = |tp, fn_, tn, fp| SceneBalanced {
+            counts: BalancedCounts { threshold: 0.5, tp, fn_, tn, fp, ..Default::default() },
+            ..Default::default()
+        };
+        assert_eq!(Balanced::bootstrap(&[scene(9, 1, 8, 2)]), None);
+        // Alike scenes leave nothing to resample.
+        let [lo, hi] = Balanced::bootstrap(&[scene(9, 1, 8, 2), scene(9, 1, 8, 2)]).unwrap();
+        assert!((lo - 0.85).abs() < 1e-12 && (hi - 0.85).abs() < 1e-12, "{lo} {hi}");
+        // A perfect and a hopeless scene: the interval reaches from near one to near the other.
+        let [lo, hi] = Balanced::bootstrap(&[scene(10, 0, 10, 0), scene(0, 10, 0, 10), scene(10, 0, 10, 0)]).unwrap();
+        assert!(lo < 0.5 && hi == 1.0, "{lo} {hi}");
     }
 
     #[test]

@@ -128,6 +128,15 @@ impl DepthImage {
         (u != 0).then_some(u as f64 * self.scale)
     }
 
+    /// Whether any pixel within `r` px (a square) of `(x, y)` has a reading: where a pose's
+    /// centre lies on a part the sensor lost, nothing in the depth says there is one.
+    pub fn reads_within(&self, x: f64, y: f64, r: i64) -> bool {
+        let (w, h) = (self.width as i64, self.height as i64);
+        let (cx, cy) = (x.round() as i64, y.round() as i64);
+        ((cy - r).max(0)..=(cy + r).min(h - 1))
+            .any(|yy| ((cx - r).max(0)..=(cx + r).min(w - 1)).any(|xx| self.units[(yy * w + xx) as usize] != 0))
+    }
+
     /// The depth as 8-bit grey for display: near is bright, far is dark, no reading is black.
     /// The valid readings are stretched over 1..=255 so that black stays reserved for holes.
     pub fn to_gray8(&self) -> Vec<u8> {
@@ -544,6 +553,17 @@ mod tests {
 
     fn gray16_png(w: u32, h: u32, v: u16) -> Vec<u8> {
         DepthImage::new(w, h, vec![v; (w * h) as usize], 0.001).to_png16().unwrap()
+    }
+
+    #[test]
+    fn a_reading_within_the_window_counts_and_one_beyond_does_not() {
+        let mut units = vec![0u16; 10 * 8];
+        units[3 * 10 + 7] = 500;
+        let d = DepthImage::new(10, 8, units, 0.001);
+        assert!(d.reads_within(5.0, 3.0, 2) && d.reads_within(7.4, 3.4, 0));
+        assert!(!d.reads_within(4.0, 3.0, 2) && !d.reads_within(7.0, 6.0, 2));
+        // At the border the window is cut, not wrapped.
+        assert!(!d.reads_within(0.0, 4.0, 2) && d.reads_within(9.0, 1.0, 2));
     }
 
     #[test]

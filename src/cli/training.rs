@@ -172,6 +172,9 @@ pub struct EvalArgs {
     /// exact geometry (half positive; 0 = skip it).
     #[arg(long, default_value_t = evaluate::DEFAULT_BALANCED_POSES)]
     balanced_poses: usize,
+    /// Also print the balanced accuracy of each scene, worst first.
+    #[arg(long)]
+    per_scene: bool,
     /// Also write the report as JSON (the tables' counts, and `balanced`: one row per folder).
     #[arg(long)]
     json: Option<PathBuf>,
@@ -311,6 +314,9 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
         bar.finish();
         if !balanced.is_empty() {
             println!("{}", evaluate::format_balanced(&balanced));
+            if a.per_scene {
+                println!("{}", evaluate::format_balanced_scenes(&balanced));
+            }
             println!("({:.1} s)", started.elapsed().as_secs_f64());
         }
     }

@@ -101,7 +101,7 @@ fn families_import_into_folders_and_one_can_be_left_out() {
     // eval: the balanced accuracy per family, half positives, half the negatives near one.
     let (json, models) = (dir.path().join("eval.json"), Path::new(env!("CARGO_MANIFEST_DIR")).join("models"));
     let common = ["--data", &p(&store), "--models", &p(&models), "--model", "grasp-depth", "--all"];
-    let args = ["--balanced-poses", "40", "--json", &p(&json), "--exclude-folder", "rings"];
+    let args = ["--balanced-poses", "40", "--json", &p(&json), "--exclude-folder", "rings", "--per-scene"];
     let out = grasplab(&[&["eval"][..], &common, &args].concat());
     assert!(out.contains("Balanced accuracy") && out.contains("| synth/links | 2 | 80 |"), "{out}");
     let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
@@ -113,6 +113,23 @@ fn families_import_into_folders_and_one_can_be_left_out() {
         assert!(n("hard") >= 20, "{c}");
     }
     assert_eq!(rows[0]["counts"][1]["threshold"], 0.9);
+    // Each scene's counts at 0.5 add up to its folder's, and a table of them is printed.
+    let scenes_of = rows[0]["per_scene"].as_array().unwrap();
+    assert_eq!(scenes_of.len(), 2, "{scenes_of:?}");
+    for k in ["tp", "fn_", "tn", "fp", "hard", "hard_tn"] {
+        let sum: u64 = scenes_of.iter().map(|s| s["counts"][k].as_u64().unwrap()).sum();
+        assert_eq!(sum, rows[0]["counts"][0][k].as_u64().unwrap(), "{k}");
+    }
+    assert!(out.contains("per scene, worst first") && out.contains("| synth/links | "), "{out}");
+    let interval = rows[0]["interval"].as_array().unwrap();
+    let ba = |c: &serde_json::Value| {
+        let n = |k: &str| c[k].as_f64().unwrap();
+        (n("tp") / (n("tp") + n("fn_")) + n("tn") / (n("tn") + n("fp"))) / 2.0
+    };
+    let (lo, hi) = (interval[0].as_f64().unwrap(), interval[1].as_f64().unwrap());
+    let scene_ba: Vec<f64> = scenes_of.iter().map(|s| ba(&s["counts"])).collect();
+    assert!(lo <= ba(&rows[0]["counts"][0]) && ba(&rows[0]["counts"][0]) <= hi, "{interval:?}");
+    assert!(scene_ba.iter().all(|b| lo <= b + 1e-9 && b - 1e-9 <= hi), "{interval:?} {scene_ba:?}");
     // Exact geometry as a classifier is judged on the tables' own poses, with their truth.
     assert!(out.contains("| exact geometry |"), "{out}");
     let n = |c: &serde_json::Value, k: &str| c[k].as_u64().unwrap();
