@@ -56,6 +56,9 @@ class Split:
             # beside a SPEC §3 positive (within 6 px, 30°).
             kind_path = d / "pose_kind.npy"
             kind.append(np.load(kind_path) if kind_path.exists() else np.zeros(len(own_success), dtype=np.uint8))
+        # Which export (by its place in `root`) each patch came from.
+        self.patch_source = torch.from_numpy(np.concatenate([np.full(len(c), k, dtype=np.int64)
+                                                             for k, c in enumerate(patch_class)]))
         self.poses = torch.from_numpy(np.concatenate(poses))
         self.pose_patch = torch.from_numpy(np.concatenate(pose_patch))
         self.success = torch.from_numpy(np.concatenate(success).astype(np.int64))
@@ -65,14 +68,18 @@ class Split:
         self.negative = torch.nonzero(self.success == 0).flatten()
         self.kind = torch.from_numpy(np.concatenate(kind).astype(np.int64))
         self.hard = torch.nonzero((self.success == 0) & (self.kind == HARD)).flatten()
-        # Poses of centred patches, by class, for batches that mix them in at a chosen share.
-        centred = torch.from_numpy(self.patch_class == CENTRED)[self.pose_patch]
+        # Poses of centred patches, by class, for batches that mix them in at a chosen share. A proposed patch
+        # (its first pose of kind PROPOSED) is cut as a centred one but around a pose positive on the sensor
+        # depth: it is drawn at --proposed-share, not here.
+        first = torch.ones_like(self.pose_patch, dtype=torch.bool)
+        first[1:] = self.pose_patch[1:] != self.pose_patch[:-1]
+        proposed_patch = torch.zeros(len(self.patch_class), dtype=torch.bool)
+        proposed_patch[self.pose_patch[first & (self.kind == PROPOSED)]] = True
+        centred = (torch.from_numpy(self.patch_class == CENTRED) & ~proposed_patch)[self.pose_patch]
         self.centred_positive = torch.nonzero(centred & (self.success == 1)).flatten()
         self.centred_negative = torch.nonzero(centred & (self.success == 0)).flatten()
         # The first pose of each centred patch: the one it was cut for, drawn as SPEC §9's balanced
         # accuracy draws its poses.
-        first = torch.ones_like(self.pose_patch, dtype=torch.bool)
-        first[1:] = self.pose_patch[1:] != self.pose_patch[:-1]
         self.centred_first = torch.nonzero(centred & first).flatten()
         # The poses proposed by the processor on the sensor depth (what detection asks about), by class.
         proposed = self.kind == PROPOSED

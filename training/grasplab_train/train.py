@@ -126,6 +126,57 @@ def augment_ir(patches: torch.Tensor, gen: torch.Generator, share: float) -> tor
     return patches
 
 
+# Patch pixels around the centre in which a reading sets the reference depth: the server's 2 image pixels
+# (patch::reference_units) at a typical patch scale of about 4.5 patch pixels per image pixel.
+REFERENCE_WINDOW = 9
+
+
+def augment_dark_dropout(patches: torch.Tensor, gen: torch.Generator, share: float,
+                         eligible: torch.Tensor | None = None) -> torch.Tensor:
+    """The depth of a `share` of a Depth-IR batch's patches loses its dark surfaces, in place: an active stereo
+    sensor finds no match where the projector's dots drown in a dark surface's noise, and loses a black part
+    whole (real frames and pybullet's scenes lose a tenth of their graspable points so, synth's exports 1-3 %).
+    A surface is dark where the IR's local brightness (its brightest pixel within 3 px, averaged over 9 x 9)
+    falls below a threshold drawn from 15-70 of its 0-255; its depth becomes 0 (no reading). The labels stay, since they come from the noise-free depth. Where
+    the crop centre loses its readings, the depth is re-referenced as the server does for such a patch: to the
+    median reading of the smallest window around the centre that still holds one (relative-40mm: v - v_ref +
+    128, clipped to 1..255). `eligible` ([B] bool) limits it to some patches: an IR image of a projector's dots
+    (a matching sensor's own) is dark between its dots on every surface, and its sensor has lost its dark
+    surfaces already."""
+    n = patches.shape[0]
+    # Patches without IR (all 0) say nothing about what is dark.
+    has_ir = patches[:, 0].amax(dim=(1, 2)) > 0
+    if eligible is not None:
+        has_ir &= eligible
+    sel = torch.nonzero((torch.rand(n, generator=gen) < share) & has_ir).flatten()
+    if len(sel) == 0:
+        return patches
+    ir, depth = patches[sel, 0:1], patches[sel, 1]
+    # The local brightness: the brightest pixel within 3 px (a projector's dots light every lit surface, and the
+    # gaps between them are not dark surfaces), averaged over 9 x 9.
+    lit = nn.functional.max_pool2d(ir, 7, stride=1, padding=3)
+    smooth = nn.functional.avg_pool2d(lit, 9, stride=1, padding=4, count_include_pad=False)[:, 0]
+    threshold = 15 + 55 * torch.rand(len(sel), 1, 1, generator=gen)
+    depth = torch.where(smooth < threshold, torch.zeros_like(depth), depth)
+    h, w = depth.shape[1:]
+    cy, cx = h // 2, w // 2
+    for k in range(len(sel)):
+        d = depth[k]
+        r = REFERENCE_WINDOW
+        if (d[cy - r : cy + r + 1, cx - r : cx + r + 1] > 0).any():
+            continue
+        while r < max(h, w):
+            r += REFERENCE_WINDOW
+            window = d[max(0, cy - r) : cy + r + 1, max(0, cx - r) : cx + r + 1]
+            read = window[window > 0]
+            if len(read):
+                ref = read.median()
+                depth[k] = torch.where(d > 0, (d - ref + 128).clamp(1, 255), d)
+                break
+    patches[sel, 1] = depth
+    return patches
+
+
 def export_onnx(net: GraspNet, path: Path, channels: int):
     served = ServedModel(net).eval()
     patches = torch.rand(2, channels, 224, 224) * 255
@@ -179,6 +230,12 @@ def main(argv=None):
     ap.add_argument("--ir-augment", type=float, default=0.0,
                     help="share of each Depth-IR batch whose IR gets another look (augment_ir: exposure curve, "
                          "shading, noise, projector dots, or no IR); 0: none")
+    ap.add_argument("--dark-dropout", type=float, default=0.0,
+                    help="share of each Depth-IR batch whose depth loses its dark surfaces (augment_dark_dropout: "
+                         "no reading where the smoothed IR is dark, re-referenced where the centre is lost); 0: none")
+    ap.add_argument("--dark-dropout-on", type=lambda v: [int(k) for k in v.split(",")], default=None,
+                    help="the exports (0-based, in --data order) whose patches --dark-dropout applies to, e.g. those "
+                         "of a sensor with rules whose IR is shaded, not a matcher's dot image; default all")
     ap.add_argument("--resume", type=Path,
                     help="continue from NAME.pt; steps count on from its log NAME.log.jsonl, the Adam state comes from "
                          "NAME.opt.pt when there is one (a periodic checkpoint), else restarts")
@@ -237,6 +294,13 @@ def main(argv=None):
             group["lr"] = lr
         all_idx, patches, poses = draw_batch(train, args.batch, gen, args.extra_poses, args.hard_share,
                                              args.centred_share, args.proposed_share)
+        # Dark surfaces are found in the IR as the sensor imaged it, before augment_ir changes its look.
+        if args.dark_dropout > 0 and args.channels == "ir,depth":
+            eligible = None
+            if args.dark_dropout_on is not None:
+                source = train.patch_source[train.pose_patch[all_idx[:, 0]]]
+                eligible = torch.isin(source, torch.tensor(args.dark_dropout_on))
+            patches = augment_dark_dropout(patches, gen, args.dark_dropout, eligible)
         if args.ir_augment > 0 and args.channels == "ir,depth":
             patches = augment_ir(patches, gen, args.ir_augment)
         target = graded_target(train.success[all_idx], train.robustness[all_idx], args.graded_floor)
@@ -318,7 +382,12 @@ def main(argv=None):
                else "negatives drawn uniformly (hard negatives in the export's proportion)")
             + (f"; the IR of {args.ir_augment:.0%} of each batch given another look (augment_ir: exposure curve, "
                "shading, noise, projector dots; a tenth of them no IR)" if args.ir_augment > 0 and args.channels == "ir,depth"
-               else ""),
+               else "")
+            + (f"; the depth of {args.dark_dropout:.0%} of each batch"
+               + (f" (of exports {args.dark_dropout_on})" if args.dark_dropout_on is not None else "")
+               + " without its dark surfaces (augment_dark_dropout: "
+               "no reading where the IR's local brightness falls below 15-70 of 255, re-referenced where the centre is lost)"
+               if args.dark_dropout > 0 and args.channels == "ir,depth" else ""),
             "seconds": round(elapsed, 1),
             "machine": f"{platform.processor() or platform.machine()}, {args.threads} torch thread(s), CPU",
             "torch": torch.__version__,

@@ -169,6 +169,29 @@ def test_ir_augmentation_changes_only_the_ir_of_its_share_and_keeps_it_normalise
     assert torch.equal(train.augment_ir(before.clone(), gen, 0.0), before), "share 0 is no augmentation"
 
 
+def test_dark_dropout_takes_the_depth_of_dark_surfaces_and_re_references_a_lost_centre():
+    gen = torch.Generator().manual_seed(4)
+    patches = torch.zeros(3, 2, 224, 224)
+    patches[:, 0] = 200.0  # a bright floor
+    patches[:, 1] = 100.0  # its depth, 28 units below the reference
+    patches[:, 1, 80:144, 80:144] = 128.0  # a raised part at the centre, the reference
+    patches[:, 0, 70:154, 70:154] = 5.0  # that part black in the IR, and a black ring of floor around it
+    patches[2, 0] = 0.0  # a patch without IR
+    eligible = torch.tensor([True, False, True])
+    after = train.augment_dark_dropout(patches.clone(), gen, 1.0, eligible)
+    # The black part lost its readings, and the black floor around it but a few pixels next to the bright floor,
+    # where the bright floor lights the window.
+    assert torch.all(after[0, 1, 78:146, 78:146] == 0) and torch.all(after[0, 1, 70, 70:154] > 0)
+    # The centre lost, the depth is re-read against the nearest readings left: the floor is the reference now.
+    assert torch.all(after[0, 1, :60] == 128.0) and torch.all(after[0, 1, 170:] == 128.0)
+    assert torch.equal(after[0, 0], patches[0, 0]), "IR untouched"
+    assert torch.equal(after[1], patches[1]), "not eligible: untouched"
+    assert torch.equal(after[2], patches[2]), "no IR: nothing is known to be dark"
+    bright = patches.clone()
+    bright[:, 0] = 200.0
+    assert torch.equal(train.augment_dark_dropout(bright.clone(), gen, 1.0), bright), "nothing dark, nothing lost"
+
+
 def reference_scores(onnx_path, patches, poses):
     """PyTorch's scores for the exported model, from the weights saved beside the ONNX."""
     net = load_checkpoint(onnx_path.with_suffix(".pt"))
@@ -246,3 +269,6 @@ def test_proposed_patches_are_exported_and_drawn_at_their_share(tmp_path):
     batch = balanced_batch(split, 40, torch.Generator().manual_seed(0), proposed_share=0.5)
     assert int(proposed[batch].sum()) == 20
     assert int(proposed[balanced_batch(split, 40, torch.Generator().manual_seed(0))].sum()) < 20
+    # Cut as centred patches are, but drawn at their own share: with --centred 0 no pose is a centred one.
+    assert len(split.centred_first) == len(split.centred_positive) == len(split.centred_negative) == 0
+    assert int(proposed[balanced_batch(split, 40, torch.Generator().manual_seed(0), centred_share=0.5)].sum()) < 20
