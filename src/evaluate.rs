@@ -216,14 +216,13 @@ impl Report {
                 f.push(v);
             }
         }
-        let bounds = |v: &mut Vec<f64>| percentile_bounds(v);
         let [p, r, a, e, na] = &mut figures;
         Some(Interval {
-            precision: bounds(p),
-            recall: bounds(r),
-            accuracy: bounds(a),
-            fp_error_deg: bounds(e),
-            negative_accuracy: bounds(na),
+            precision: percentile_bounds(p),
+            recall: percentile_bounds(r),
+            accuracy: percentile_bounds(a),
+            fp_error_deg: percentile_bounds(e),
+            negative_accuracy: percentile_bounds(na),
             beats_thesis: thesis.map(|_| beaten as f64 / BOOTSTRAP_REPLICATES as f64),
         })
     }
