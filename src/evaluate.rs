@@ -897,14 +897,15 @@ pub struct Balanced {
     /// resamplings of the scenes (a family's figure rests on a few scenes, and one whose only
     /// graspable part the sensor lost moves it by points); `None` under two scenes.
     pub interval: Option<[f64; 2]>,
-    /// Each scene's counts at 0.5, in the order measured (scenes that drew poses).
+    /// Each scene's counts at 0.5, in the order measured (scenes that drew poses); empty in the
+    /// "all" row, whose scenes are its folders'.
     pub per_scene: Vec<SceneBalanced>,
 }
 
 impl Balanced {
     /// The 95 % scene-bootstrap interval of the balanced accuracy at 0.5 of `per_scene`
     /// (seeded, so a report always gives the same); `None` under two scenes.
-    fn bootstrap(per_scene: &[SceneBalanced]) -> Option<[f64; 2]> {
+    fn bootstrap(per_scene: &[&SceneBalanced]) -> Option<[f64; 2]> {
         let n = per_scene.len();
         if n < 2 {
             return None;
@@ -1010,20 +1011,20 @@ pub fn balanced_accuracy(
         progress(done + 1, scene_ids.len());
     }
     let mut rows: Vec<Balanced> = by_folder.into_values().collect();
+    for r in &mut rows {
+        r.interval = Balanced::bootstrap(&r.per_scene.iter().collect::<Vec<_>>());
+    }
     if rows.len() > 1 {
         let mut all = empty("all");
         for r in &rows {
             all.scenes += r.scenes;
             all.unread_positives += r.unread_positives;
-            all.per_scene.extend(r.per_scene.iter().cloned());
             for k in 0..BALANCED_THRESHOLDS.len() {
                 all.counts[k].add(&r.counts[k]);
             }
         }
+        all.interval = Balanced::bootstrap(&rows.iter().flat_map(|r| &r.per_scene).collect::<Vec<_>>());
         rows.push(all);
-    }
-    for r in &mut rows {
-        r.interval = Balanced::bootstrap(&r.per_scene);
     }
     Ok(rows)
 }
@@ -1070,11 +1071,8 @@ pub fn format_balanced(rows: &[Balanced]) -> String {
 /// Each scene's balanced accuracy at 0.5, one row per scene, worst first: where a folder's
 /// figure comes from.
 pub fn format_balanced_scenes(rows: &[Balanced]) -> String {
-    let mut scenes: Vec<(&str, &SceneBalanced)> = rows
-        .iter()
-        .filter(|r| r.folder != "all" || rows.len() == 1)
-        .flat_map(|r| r.per_scene.iter().map(move |s| (r.folder.as_str(), s)))
-        .collect();
+    let mut scenes: Vec<(&str, &SceneBalanced)> =
+        rows.iter().flat_map(|r| r.per_scene.iter().map(move |s| (r.folder.as_str(), s))).collect();
     scenes.sort_by(|a, b| a.1.counts.balanced_accuracy().total_cmp(&b.1.counts.balanced_accuracy()));
     let mut out = String::new();
     let _ = writeln!(out, "Balanced accuracy at 0.5 per scene, worst first:");
@@ -1122,12 +1120,13 @@ mod tests {
             counts: BalancedCounts { threshold: 0.5, tp, fn_, tn, fp, ..Default::default() },
             ..Default::default()
         };
-        assert_eq!(Balanced::bootstrap(&[scene(9, 1, 8, 2)]), None);
+        assert_eq!(Balanced::bootstrap(&[&scene(9, 1, 8, 2)]), None);
         // Alike scenes leave nothing to resample.
-        let [lo, hi] = Balanced::bootstrap(&[scene(9, 1, 8, 2), scene(9, 1, 8, 2)]).unwrap();
+        let [lo, hi] = Balanced::bootstrap(&[&scene(9, 1, 8, 2), &scene(9, 1, 8, 2)]).unwrap();
         assert!((lo - 0.85).abs() < 1e-12 && (hi - 0.85).abs() < 1e-12, "{lo} {hi}");
         // A perfect and a hopeless scene: the interval reaches from near one to near the other.
-        let [lo, hi] = Balanced::bootstrap(&[scene(10, 0, 10, 0), scene(0, 10, 0, 10), scene(10, 0, 10, 0)]).unwrap();
+        let (good, bad) = (scene(10, 0, 10, 0), scene(0, 10, 0, 10));
+        let [lo, hi] = Balanced::bootstrap(&[&good, &bad, &good]).unwrap();
         assert!(lo < 0.5 && hi == 1.0, "{lo} {hi}");
     }
 
