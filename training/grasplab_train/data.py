@@ -142,6 +142,14 @@ def read_index(root: Path | list[Path]) -> dict:
     return first
 
 
+def _coin_flip_draw(positive: torch.Tensor, negative: torch.Tensor, n: int, gen: torch.Generator) -> torch.Tensor:
+    """`n` pose indices, each class by a coin flip, then a uniform pose of that class from its pool."""
+    n_pos = int((torch.rand(n, generator=gen) < 0.5).sum())
+    pos = positive[torch.randint(len(positive), (n_pos,), generator=gen)]
+    neg = negative[torch.randint(len(negative), (n - n_pos,), generator=gen)]
+    return torch.cat([pos, neg])
+
+
 def balanced_batch(split: Split, size: int, gen: torch.Generator, hard_share: float | None = None,
                    centred_share: float = 0.0, proposed_share: float = 0.0) -> torch.Tensor:
     """The thesis's sampler: a coin flip per sample picks the class, then a random pose of it.
@@ -154,20 +162,13 @@ def balanced_batch(split: Split, size: int, gen: torch.Generator, hard_share: fl
     n_prop = (int(round(size * proposed_share))
               if len(split.proposed_positive) and len(split.proposed_negative) else 0)
     if n_prop:
-        coin = torch.rand(n_prop, generator=gen) < 0.5
-        n_pos = int(coin.sum())
-        pos = split.proposed_positive[torch.randint(len(split.proposed_positive), (n_pos,), generator=gen)]
-        neg = split.proposed_negative[torch.randint(len(split.proposed_negative), (n_prop - n_pos,), generator=gen)]
+        drawn = _coin_flip_draw(split.proposed_positive, split.proposed_negative, n_prop, gen)
         rest = balanced_batch(split, size - n_prop, gen, hard_share, centred_share * size / max(1, size - n_prop))
-        return torch.cat([pos, neg, rest])
+        return torch.cat([drawn, rest])
     n_centred = int(round(size * centred_share)) if len(split.centred_positive) and len(split.centred_negative) else 0
     if n_centred:
-        coin = torch.rand(n_centred, generator=gen) < 0.5
-        n_pos = int(coin.sum())
-        pos = split.centred_positive[torch.randint(len(split.centred_positive), (n_pos,), generator=gen)]
-        neg = split.centred_negative[torch.randint(len(split.centred_negative), (n_centred - n_pos,), generator=gen)]
-        rest = balanced_batch(split, size - n_centred, gen, hard_share)
-        return torch.cat([pos, neg, rest])
+        drawn = _coin_flip_draw(split.centred_positive, split.centred_negative, n_centred, gen)
+        return torch.cat([drawn, balanced_batch(split, size - n_centred, gen, hard_share)])
     coin = torch.rand(size, generator=gen) < 0.5
     n_pos = int(coin.sum())
     pos = split.positive[torch.randint(len(split.positive), (n_pos,), generator=gen)]
