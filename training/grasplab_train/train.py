@@ -231,8 +231,9 @@ def main(argv=None):
                     help="share of each Depth-IR batch whose IR gets another look (augment_ir: exposure curve, "
                          "shading, noise, projector dots, or no IR); 0: none")
     ap.add_argument("--dark-dropout", type=float, default=0.0,
-                    help="share of each Depth-IR batch whose depth loses its dark surfaces (augment_dark_dropout: "
-                         "no reading where the smoothed IR is dark, re-referenced where the centre is lost); 0: none")
+                    help="share of each batch whose depth loses its dark surfaces (augment_dark_dropout: no reading "
+                         "where the smoothed IR is dark, re-referenced where the centre is lost; a Depth run reads the "
+                         "export's IR for it and trains on the depth alone); 0: none")
     ap.add_argument("--dark-dropout-on", type=lambda v: [int(k) for k in v.split(",")], default=None,
                     help="the exports (0-based, in --data order) whose patches --dark-dropout applies to, e.g. those "
                          "of a sensor with rules whose IR is shaded, not a matcher's dot image; default all")
@@ -248,10 +249,13 @@ def main(argv=None):
     torch.manual_seed(args.seed)
     gen = torch.Generator().manual_seed(args.seed)
     index = read_index(args.data)
-    train = Split(args.data, "train", args.channels)
+    # A Depth run with --dark-dropout reads the IR of its training patches too, to find the dark surfaces, and
+    # hands the network their depth alone.
+    ir_for_dropout = args.dark_dropout > 0 and args.channels == "depth"
+    train = Split(args.data, "train", "ir,depth" if ir_for_dropout else args.channels)
     val = Split(args.data, "val", args.channels)
     print(f"train: {train.summary()}\nval: {val.summary()}", flush=True)
-    channels = train.patches.shape[1]
+    channels = val.patches.shape[1]
     net = GraspNet(channels, widths=tuple(int(w) for w in args.widths.split(",")), hidden=args.hidden, local=args.local)
     first_step, history_before, seconds_before = 1, [], 0.0
     gained_local = False
@@ -295,12 +299,14 @@ def main(argv=None):
         all_idx, patches, poses = draw_batch(train, args.batch, gen, args.extra_poses, args.hard_share,
                                              args.centred_share, args.proposed_share)
         # Dark surfaces are found in the IR as the sensor imaged it, before augment_ir changes its look.
-        if args.dark_dropout > 0 and args.channels == "ir,depth":
+        if args.dark_dropout > 0:
             eligible = None
             if args.dark_dropout_on is not None:
                 source = train.patch_source[train.pose_patch[all_idx[:, 0]]]
                 eligible = torch.isin(source, torch.tensor(args.dark_dropout_on))
             patches = augment_dark_dropout(patches, gen, args.dark_dropout, eligible)
+        if ir_for_dropout:
+            patches = patches[:, 1:]
         if args.ir_augment > 0 and args.channels == "ir,depth":
             patches = augment_ir(patches, gen, args.ir_augment)
         target = graded_target(train.success[all_idx], train.robustness[all_idx], args.graded_floor)
@@ -387,7 +393,8 @@ def main(argv=None):
                + (f" (of exports {args.dark_dropout_on})" if args.dark_dropout_on is not None else "")
                + " without its dark surfaces (augment_dark_dropout: "
                "no reading where the IR's local brightness falls below 15-70 of 255, re-referenced where the centre is lost)"
-               if args.dark_dropout > 0 and args.channels == "ir,depth" else ""),
+               + ("; the IR read for it only, the network given the depth" if ir_for_dropout else "")
+               if args.dark_dropout > 0 else ""),
             "seconds": round(elapsed, 1),
             "machine": f"{platform.processor() or platform.machine()}, {args.threads} torch thread(s), CPU",
             "torch": torch.__version__,

@@ -134,6 +134,13 @@ def test_two_steps_export_and_tract_agree(tmp_path):
     card = json.loads(onward.with_suffix(".json").read_text())
     assert [p["training"]["steps"] for p in card["earlier_phases"]][-1] == 5
 
+    # A Depth run with the dark dropout reads the IR to find what is dark and trains on the depth alone.
+    dark = tmp_path / "model" / "dark"
+    train.main(small + ["--out", str(dark), "--steps", "1", "--dark-dropout", "1.0"])
+    assert load_checkpoint(dark.with_suffix(".pt")).channels == 1
+    card = json.loads(dark.with_suffix(".json").read_text())
+    assert card["channels"] == ["depth"] and "the IR read for it only" in card["training"]["sampler"]
+
     # Averaged checkpoints: the mean of each parameter, batch-norm statistics recomputed from training batches.
     a, b = load_checkpoint(graded.with_suffix(".pt")), load_checkpoint(onward.with_suffix(".pt"))
     mean = average.average([a, b])
