@@ -140,9 +140,9 @@ def augment_dark_dropout(patches: torch.Tensor, gen: torch.Generator, share: flo
     falls below a threshold drawn from 15-70 of its 0-255; its depth becomes 0 (no reading). The labels stay,
     since they come from the noise-free depth. Where the crop centre loses its readings, the depth is
     re-referenced as the server does for such a patch: to the median reading of the smallest window around the
-    centre that still holds one (relative-40mm: v - v_ref + 128, clipped to 1..255). `eligible` ([B] bool) limits it to some patches: an IR image of a projector's dots
-    (a matching sensor's own) is dark between its dots on every surface, and its sensor has lost its dark
-    surfaces already."""
+    centre that still holds one (relative-40mm: v - v_ref + 128, clipped to 1..255). `eligible` ([B] bool)
+    limits it to some patches: an IR image of a projector's dots (a matching sensor's own) is dark between its
+    dots on every surface, and its sensor has lost its dark surfaces already."""
     n = patches.shape[0]
     # Patches without IR (all 0) say nothing about what is dark.
     has_ir = patches[:, 0].amax(dim=(1, 2)) > 0
