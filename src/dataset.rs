@@ -53,6 +53,12 @@
 //! around such poses, classed by the noise-free depth, the first pose `pose_kind` 5
 //! ([`proposed_samples`]); `train.py --proposed-share` draws a share of each batch from them.
 //!
+//! **Unlabelled scenes** (`unlabelled`, [`LabelRule::Exact`] only): a scene with a noise-free
+//! depth but no labels (another renderer's, imported without them) holds no label patches, but
+//! its background, centred and proposed patches are classed by exact geometry as anywhere else.
+//! With the option, such scenes join the export and its split; without it (the default) only
+//! labelled scenes are exported, so an existing store's split stays as it was.
+//!
 //! **Selection** ([`Selection`]): the split is drawn over every labelled scene first, then scenes
 //! outside the selected folders are dropped, so a scene is held out or not whatever the
 //! selection (a leave-one-family-out model and the full model share their validation scenes).
@@ -78,7 +84,7 @@ use crate::multigrasp;
 use crate::patch::{self, DepthNorm, INPUT_SIZE};
 use crate::poses;
 use crate::rng::Rng;
-use crate::store::{SceneImages, SceneInfo, Store, StoreError};
+use crate::store::{ImageKind, SceneImages, SceneInfo, Store, StoreError};
 
 /// Export settings.
 #[derive(Debug, Clone)]
@@ -113,6 +119,9 @@ pub struct Options {
     /// How the patches' depth is normalised (default relative, what the shipped models read;
     /// the model card trained on the export records it).
     pub depth_norm: DepthNorm,
+    /// Also export scenes without labels that have a noise-free depth (another renderer's
+    /// scenes), [`LabelRule::Exact`] only: their background, centred and proposed patches.
+    pub unlabelled: bool,
 }
 
 /// Background patches per scene with a noise-free depth unless told otherwise.
@@ -225,6 +234,7 @@ impl Default for Options {
             tolerance: Tolerance::default(),
             selection: Selection::default(),
             depth_norm: DepthNorm::Relative,
+            unlabelled: false,
         }
     }
 }
@@ -254,9 +264,15 @@ pub enum DatasetError {
     /// Nothing to export.
     #[error("the store has no labelled scene")]
     Empty,
+    /// Nothing to export, unlabelled scenes included.
+    #[error("the store has no labelled scene and no scene with a noise-free depth")]
+    EmptyUnlabelled,
     /// The selection left nothing to export.
-    #[error("no labelled scene lies in the selected folders")]
+    #[error("no scene to export lies in the selected folders")]
     NothingSelected,
+    /// Unlabelled scenes are classed by exact geometry only.
+    #[error("unlabelled scenes can only be exported under the exact label rule")]
+    UnlabelledNeedsExact,
 }
 
 /// Splits scene ids into (train, validation) by a seeded shuffle: by scene, never by patch
@@ -786,12 +802,40 @@ pub fn selected_split(
     selection: &Selection,
 ) -> Result<SelectedSplit, StoreError> {
     let labelled: Vec<SceneInfo> = store.scenes()?.into_iter().filter(|s| s.label_count > 0).collect();
-    let ids: Vec<i64> = labelled.iter().map(|s| s.id).collect();
+    Ok(split_selected(labelled, val_fraction, seed, selection))
+}
+
+/// `eligible` split into training and validation, then narrowed to `selection`.
+fn split_selected(eligible: Vec<SceneInfo>, val_fraction: f64, seed: u64, selection: &Selection) -> SelectedSplit {
+    let ids: Vec<i64> = eligible.iter().map(|s| s.id).collect();
     let (train, val) = split_scenes(&ids, val_fraction, seed);
-    let chosen: Vec<SceneInfo> = labelled.into_iter().filter(|s| selection.admits(&s.folder)).collect();
+    let chosen: Vec<SceneInfo> = eligible.into_iter().filter(|s| selection.admits(&s.folder)).collect();
     let keep = |ids: Vec<i64>| ids.into_iter().filter(|i| chosen.iter().any(|s| s.id == *i)).collect::<Vec<_>>();
     let (train, val) = (keep(train), keep(val));
-    Ok(SelectedSplit { scenes: chosen, train, val })
+    SelectedSplit { scenes: chosen, train, val }
+}
+
+/// The scenes an export draws on, split (module docs, "Unlabelled scenes"): the labelled ones, and
+/// with `opts.unlabelled` every scene with a noise-free depth besides. An error when none is
+/// eligible, or none of them lies in the selected folders.
+fn export_split(store: &Store, opts: &Options) -> Result<SelectedSplit, DatasetError> {
+    if opts.unlabelled && opts.rule != LabelRule::Exact {
+        return Err(DatasetError::UnlabelledNeedsExact);
+    }
+    let mut eligible = Vec::new();
+    for s in store.scenes()? {
+        if s.label_count > 0 || (opts.unlabelled && store.has_image(s.id, ImageKind::DepthClean)?) {
+            eligible.push(s);
+        }
+    }
+    if eligible.is_empty() {
+        return Err(if opts.unlabelled { DatasetError::EmptyUnlabelled } else { DatasetError::Empty });
+    }
+    let split = split_selected(eligible, opts.val_fraction, opts.seed, &opts.selection);
+    if split.scenes.is_empty() {
+        return Err(DatasetError::NothingSelected);
+    }
+    Ok(split)
 }
 
 /// The samples of one scene (module docs).
@@ -858,15 +902,7 @@ pub fn export(
     opts: &Options,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<Summary, DatasetError> {
-    let SelectedSplit { scenes, train: train_ids, val: val_ids } =
-        selected_split(store, opts.val_fraction, opts.seed, &opts.selection)?;
-    if scenes.is_empty() {
-        return Err(if store.scenes()?.iter().any(|s| s.label_count > 0) {
-            DatasetError::NothingSelected
-        } else {
-            DatasetError::Empty
-        });
-    }
+    let SelectedSplit { scenes, train: train_ids, val: val_ids } = export_split(store, opts)?;
     let mut train = SplitWriter::create(out.join("train"))?;
     let mut val = SplitWriter::create(out.join("val"))?;
     let total = scenes.len();
@@ -923,6 +959,7 @@ pub fn export(
         "centred_rule": "patch_class 3 (both splits, exact rule only): sized and centred on a pose drawn as the classifier's balanced accuracy draws them (half SPEC §3 positives, half negatives, half of those within 6 px of a graspable pixel); the first pose of the patch is that pose (pose_kind 2, 3 or 1), then 23 more at its centre and 8 within 6 px at uniform angles (pose_kind 4)",
         "background_rule": background_rule,
         "selection": opts.selection,
+        "unlabelled_scenes": opts.unlabelled,
         "patches_per_label": {"positive": opts.per_positive, "negative": opts.per_negative},
         "gripper": opts.gripper,
         "seed": opts.seed,

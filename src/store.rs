@@ -372,6 +372,16 @@ impl Store {
             .map_err(|source| StoreError::Image { scene: scene.id, kind: kind.as_str(), source })
     }
 
+    /// Whether the scene holds an image of this kind, without reading it.
+    pub fn has_image(&self, id: i64, kind: ImageKind) -> Result<bool> {
+        let conn = self.conn();
+        Ok(conn.query_row(
+            "SELECT EXISTS(SELECT 1 FROM images WHERE scene_id = ?1 AND kind = ?2)",
+            params![id, kind.as_str()],
+            |r| r.get(0),
+        )?)
+    }
+
     /// The scene's depth as uploaded, decoded.
     pub fn depth(&self, scene: &SceneInfo) -> Result<DepthImage> {
         self.stored_depth(scene, ImageKind::DepthRaw)?

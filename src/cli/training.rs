@@ -93,6 +93,11 @@ pub struct DatasetArgs {
     /// Tolerance of the exact rule, degrees.
     #[arg(long, default_value_t = Tolerance::default().deg)]
     within_deg: f64,
+    /// Also export the scenes without labels that have a noise-free depth (e.g. another
+    /// renderer's, imported without labels): their background, centred and proposed patches,
+    /// classed by exact geometry (exact rule only).
+    #[arg(long)]
+    unlabelled: bool,
     #[command(flatten)]
     selection: SelectionArgs,
     /// How the patches' depth is normalised: `relative-40mm` (default: metric, relative to the
@@ -120,6 +125,7 @@ impl TryFrom<&DatasetArgs> for Options {
             tolerance: Tolerance { px: a.within_px, deg: a.within_deg },
             selection: Selection::from(&a.selection),
             depth_norm: DepthNorm::from_name(&a.depth_norm).unwrap_or_default(),
+            unlabelled: a.unlabelled,
             ..Default::default()
         })
     }

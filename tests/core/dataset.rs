@@ -204,3 +204,66 @@ fn eval_measures_unlabelled_scenes_by_their_noise_free_depth() {
     assert!(!split.status.success());
     assert!(String::from_utf8_lossy(&split.stderr).contains("--all"), "{split:?}");
 }
+
+#[test]
+fn dataset_exports_unlabelled_scenes_by_exact_geometry_only_when_asked() {
+    // Another renderer's scenes come without labels: with --unlabelled their background and
+    // centred patches join the export (classed by the noise-free depth), without it they stay out.
+    let dir = tempfile::tempdir().unwrap();
+    let (synth, store) = (dir.path().join("scenes"), dir.path().join("store"));
+    let p = |p: &Path| p.to_str().unwrap().to_string();
+    grasplab(&["synth", "--out", &p(&synth), "--scenes", "3", "--seed", "9", "--width", "320", "--height", "240"]);
+    for i in 2..=3 {
+        std::fs::remove_file(synth.join(format!("scene-{i:04}.labels.json"))).unwrap();
+    }
+    grasplab(&["import", &p(&synth), "--data", &p(&store), "--folder", "other"]);
+    let export = |name: &str, extra: &[&str]| {
+        let out = dir.path().join(name);
+        let args = ["dataset", "--data", &p(&store), "--out", &p(&out), "--background", "2", "--centred", "3"];
+        grasplab(&[&args[..], extra].concat());
+        out
+    };
+    let all_scenes = |idx: &serde_json::Value| {
+        let mut s = [scenes(idx, "train"), scenes(idx, "val")].concat();
+        s.sort();
+        s
+    };
+    let plain = export("plain", &[]);
+    assert_eq!(all_scenes(&index(&plain)).len(), 1, "only the labelled scene");
+    assert_eq!(index(&plain)["unlabelled_scenes"], false);
+
+    let with = export("with", &["--unlabelled"]);
+    let idx = index(&with);
+    assert_eq!(all_scenes(&idx).len(), 3, "{idx}");
+    assert_eq!(idx["unlabelled_scenes"], true);
+    // The unlabelled scenes' patches are background (2) and centred (3) patches only, 5 each.
+    let labelled = all_scenes(&index(&plain))[0];
+    let mut per_scene = std::collections::BTreeMap::<i64, Vec<u8>>::new();
+    for split in ["train", "val"] {
+        let ids: Vec<i64> = npy_body(&with.join(split).join("patch_scene.npy"))
+            .chunks(8)
+            .map(|c| i64::from_le_bytes(c.try_into().unwrap()))
+            .collect();
+        let classes = npy_body(&with.join(split).join("patch_class.npy"));
+        for (id, class) in ids.into_iter().zip(classes) {
+            per_scene.entry(id).or_default().push(class);
+        }
+    }
+    assert_eq!(per_scene.len(), 3);
+    for (id, classes) in &per_scene {
+        if *id == labelled {
+            assert!(classes.iter().any(|&c| c <= 1), "the labelled scene keeps its label patches");
+        } else {
+            assert_eq!(classes.len(), 5, "scene {id}: {classes:?}");
+            assert!(classes.iter().all(|&c| c == 2 || c == 3), "scene {id}: {classes:?}");
+        }
+    }
+    // SPEC §5's label rule has nothing to class an unlabelled scene by: a clear error.
+    let out = Command::new(env!("CARGO_BIN_EXE_grasplab"))
+        .args(["dataset", "--data", &p(&store), "--out", &p(&dir.path().join("x")), "--unlabelled"])
+        .args(["--label-rule", "spec5"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("exact label rule"), "{out:?}");
+}
