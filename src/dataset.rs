@@ -59,7 +59,8 @@
 //! With the option, such scenes join the export and its split; without it (the default) only
 //! labelled scenes are exported, so an existing store's split stays as it was.
 //!
-//! **Selection** ([`Selection`]): the split is drawn over every labelled scene first, then scenes
+//! **Selection** ([`Selection`]): the split is drawn over every scene the export draws on first
+//! (the labelled ones, with `unlabelled` those with a noise-free depth too), then scenes
 //! outside the selected folders are dropped, so a scene is held out or not whatever the
 //! selection (a leave-one-family-out model and the full model share their validation scenes).
 //!
