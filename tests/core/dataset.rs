@@ -174,18 +174,32 @@ fn families_import_into_folders_and_one_can_be_left_out() {
     assert!(String::from_utf8_lossy(&none.stderr).contains("selected folders"));
 }
 
+/// A store (`DIR/store`, folder `other`) of `scenes` small synth scenes of `seed`, imported with the
+/// labels of the scenes numbered in `unlabelled` removed: as another renderer's scenes come.
+fn store_without_some_labels(
+    dir: &Path,
+    scenes: usize,
+    seed: u64,
+    unlabelled: std::ops::RangeInclusive<usize>,
+) -> std::path::PathBuf {
+    let (synth, store) = (dir.join("scenes"), dir.join("store"));
+    let p = |p: &Path| p.to_str().unwrap().to_string();
+    let (n, seed) = (scenes.to_string(), seed.to_string());
+    grasplab(&["synth", "--out", &p(&synth), "--scenes", &n, "--seed", &seed, "--width", "320", "--height", "240"]);
+    for i in unlabelled {
+        std::fs::remove_file(synth.join(format!("scene-{i:04}.labels.json"))).unwrap();
+    }
+    grasplab(&["import", &p(&synth), "--data", &p(&store), "--folder", "other"]);
+    store
+}
+
 #[test]
 fn eval_measures_unlabelled_scenes_by_their_noise_free_depth() {
     // Another renderer's scenes may come without labels: the exact-geometry measures need only the
     // noise-free depth, the thesis's tables need labels.
     let dir = tempfile::tempdir().unwrap();
-    let (synth, store) = (dir.path().join("scenes"), dir.path().join("store"));
     let p = |p: &Path| p.to_str().unwrap().to_string();
-    grasplab(&["synth", "--out", &p(&synth), "--scenes", "2", "--seed", "8", "--width", "320", "--height", "240"]);
-    for i in 1..=2 {
-        std::fs::remove_file(synth.join(format!("scene-{i:04}.labels.json"))).unwrap();
-    }
-    grasplab(&["import", &p(&synth), "--data", &p(&store), "--folder", "other"]);
+    let store = store_without_some_labels(dir.path(), 2, 8, 1..=2);
     let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
     let common = ["eval", "--data", &p(&store), "--models", &p(&models), "--model", "grasp-depth", "--all"];
     let out = grasplab(&[&common[..], &["--no-tables", "--balanced-poses", "10"]].concat());
@@ -210,13 +224,8 @@ fn dataset_exports_unlabelled_scenes_by_exact_geometry_only_when_asked() {
     // Another renderer's scenes come without labels: with --unlabelled their background and
     // centred patches join the export (classed by the noise-free depth), without it they stay out.
     let dir = tempfile::tempdir().unwrap();
-    let (synth, store) = (dir.path().join("scenes"), dir.path().join("store"));
     let p = |p: &Path| p.to_str().unwrap().to_string();
-    grasplab(&["synth", "--out", &p(&synth), "--scenes", "3", "--seed", "9", "--width", "320", "--height", "240"]);
-    for i in 2..=3 {
-        std::fs::remove_file(synth.join(format!("scene-{i:04}.labels.json"))).unwrap();
-    }
-    grasplab(&["import", &p(&synth), "--data", &p(&store), "--folder", "other"]);
+    let store = store_without_some_labels(dir.path(), 3, 9, 2..=3);
     let export = |name: &str, extra: &[&str]| {
         let out = dir.path().join(name);
         let args = ["dataset", "--data", &p(&store), "--out", &p(&out), "--background", "2", "--centred", "3"];
