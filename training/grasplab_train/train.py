@@ -177,6 +177,47 @@ def augment_dark_dropout(patches: torch.Tensor, gen: torch.Generator, share: flo
     return patches
 
 
+def augment_edge_spread(patches: torch.Tensor, gen: torch.Generator, share: float, depth_channel: int,
+                        radius: tuple[int, int] = (4, 16)) -> torch.Tensor:
+    """The depth of a `share` of a batch's patches seen as a stereo matcher sees it, in place: a window across a
+    depth step reports one of its two surfaces, so one side spreads past the edge by up to the window's half
+    width (1-4 image pixels, about 4-16 patch pixels at a typical patch scale). Half of those drawn spread
+    their nearer surfaces (a grey dilation of the relative depth, where larger is nearer: parts grow over the
+    floor, gaps close), half their farther ones (an erosion: parts shrink), by a radius drawn from `radius`.
+    Missing readings neither spread nor are spread over by an erosion; a dilation fills the small ones, as a
+    matcher's window does. The patch is then re-referenced as the server references it: its median reading
+    within `REFERENCE_WINDOW` of the centre becomes 128. The labels stay, since they come from the noise-free
+    depth."""
+    n = patches.shape[0]
+    sel = torch.nonzero(torch.rand(n, generator=gen) < share).flatten()
+    if len(sel) == 0:
+        return patches
+    h, w = patches.shape[2:]
+    cy, cx, r0 = h // 2, w // 2, REFERENCE_WINDOW
+    for k in sel.tolist():
+        d = patches[k, depth_channel]
+        r = int(torch.randint(radius[0], radius[1] + 1, (1,), generator=gen))
+        hole = d == 0
+
+        def square_max(x: torch.Tensor) -> torch.Tensor:
+            # A square window's maximum, as a row's then a column's (the same, and far cheaper).
+            x = nn.functional.max_pool2d(x[None, None], (1, 2 * r + 1), stride=1, padding=(0, r))
+            return nn.functional.max_pool2d(x, (2 * r + 1, 1), stride=1, padding=(r, 0))[0, 0]
+
+        if torch.rand(1, generator=gen).item() < 0.5:
+            out = square_max(d)
+        else:
+            # Holes as 256 so that the minimum passes over them, and stay holes.
+            out = -square_max(-torch.where(hole, torch.full_like(d, 256.0), d))
+            out = torch.where(hole | (out > 255), torch.zeros_like(d), out)
+        centre = out[cy - r0 : cy + r0 + 1, cx - r0 : cx + r0 + 1]
+        read = centre[centre > 0]
+        if len(read):
+            out = torch.where(out > 0, (out - read.median() + 128).clamp(1, 255), out)
+        patches[k, depth_channel] = out
+    return patches
+
+
 def export_onnx(net: GraspNet, path: Path, channels: int):
     served = ServedModel(net).eval()
     patches = torch.rand(2, channels, 224, 224) * 255
@@ -237,6 +278,10 @@ def main(argv=None):
     ap.add_argument("--dark-dropout-on", type=lambda v: [int(k) for k in v.split(",")], default=None,
                     help="the exports (0-based, in --data order) whose patches --dark-dropout applies to, e.g. those "
                          "of a sensor with rules whose IR is shaded, not a matcher's dot image; default all")
+    ap.add_argument("--edge-spread", type=float, default=0.0,
+                    help="share of each batch whose depth spreads one side of its depth steps over the other, as a "
+                         "stereo matcher's windows do (augment_edge_spread: a grey dilation or erosion of 4-16 patch "
+                         "pixels, re-referenced at the centre); 0: none")
     ap.add_argument("--resume", type=Path,
                     help="continue from NAME.pt; steps count on from its log NAME.log.jsonl, the Adam state comes from "
                          "NAME.opt.pt when there is one (a periodic checkpoint), else restarts")
@@ -309,6 +354,8 @@ def main(argv=None):
             patches = patches[:, 1:]
         if args.ir_augment > 0 and args.channels == "ir,depth":
             patches = augment_ir(patches, gen, args.ir_augment)
+        if args.edge_spread > 0:
+            patches = augment_edge_spread(patches, gen, args.edge_spread, patches.shape[1] - 1)
         target = graded_target(train.success[all_idx], train.robustness[all_idx], args.graded_floor)
         t = target.reshape(-1)
         loss = loss_fn(net.forward_many(patches, poses).reshape(-1, 2), torch.stack([1 - t, t], dim=1))
@@ -394,7 +441,10 @@ def main(argv=None):
                + " without its dark surfaces (augment_dark_dropout: "
                "no reading where the IR's local brightness falls below 15-70 of 255, re-referenced where the centre is lost)"
                + ("; the IR read for it only, the network given the depth" if ir_for_dropout else "")
-               if args.dark_dropout > 0 else ""),
+               if args.dark_dropout > 0 else "")
+            + (f"; the depth steps of {args.edge_spread:.0%} of each batch spread as a matcher's windows spread them "
+               "(augment_edge_spread: a grey dilation or erosion of 4-16 patch pixels, re-referenced at the centre)"
+               if args.edge_spread > 0 else ""),
             "seconds": round(elapsed, 1),
             "machine": f"{platform.processor() or platform.machine()}, {args.threads} torch thread(s), CPU",
             "torch": torch.__version__,

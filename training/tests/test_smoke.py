@@ -199,6 +199,48 @@ def test_dark_dropout_takes_the_depth_of_dark_surfaces_and_re_references_a_lost_
     assert torch.equal(train.augment_dark_dropout(bright.clone(), gen, 1.0), bright), "nothing dark, nothing lost"
 
 
+def test_edge_spread_grows_or_shrinks_a_part_and_keeps_the_centre_the_reference():
+    gen = torch.Generator().manual_seed(2)
+    patches = torch.zeros(40, 2, 224, 224)
+    patches[:, 0] = 77.0  # the IR, which the spread leaves alone
+    patches[:, 1] = 100.0  # the floor, 28 units below the part
+    patches[:, 1, 80:144, 80:144] = 128.0  # a raised part at the centre, the reference
+    patches[:, 1, 0:4, 0:4] = 0.0  # a small hole in the corner
+    after = train.augment_edge_spread(patches.clone(), gen, 0.5, 1)
+    changed = [k for k in range(40) if not torch.equal(after[k], patches[k])]
+    assert 10 <= len(changed) <= 30, "about half of the batch"
+    grown = shrunk = 0
+    for k in range(40):
+        part = int((after[k, 1] == 128.0).sum())
+        assert torch.equal(after[k, 0], patches[k, 0]), "IR untouched"
+        assert after[k, 1, 112, 112] == 128.0, "the centre still reads the part, the reference"
+        if k not in changed:
+            continue
+        if part > 64 * 64:
+            grown += 1
+            # Nearer surfaces spread over farther ones by the radius (4-16 px) and fill the small hole.
+            assert (64 + 8) ** 2 <= part <= (64 + 32) ** 2 and int((after[k, 1] == 0).sum()) < 16
+        else:
+            shrunk += 1
+            # Farther surfaces spread over the part, and the hole stays a hole.
+            assert (64 - 32) ** 2 <= part <= (64 - 8) ** 2 and int((after[k, 1] == 0).sum()) == 16
+        assert set(after[k, 1].unique().tolist()) <= {0.0, 100.0, 128.0}, "only the surfaces there"
+    assert grown > 0 and shrunk > 0
+    assert torch.equal(train.augment_edge_spread(patches.clone(), gen, 0.0, 1), patches), "share 0: untouched"
+    # A ridge 6 px wide at the centre: an erosion takes it away, the centre reads the floor, and the floor is
+    # the reference then (128), as the server references a patch; a dilation keeps the ridge there.
+    ridge = torch.full((40, 1, 224, 224), 100.0)
+    ridge[:, 0, :, 109:115] = 128.0
+    spread = train.augment_edge_spread(ridge.clone(), gen, 1.0, 0)
+    for k in range(40):
+        d = spread[k, 0]
+        if int((d == 128.0).sum()) == 224 * 224:
+            continue  # the ridge lost: the floor re-read as 128
+        assert int((d == 128.0).sum()) > 224 * 6 and bool((d == 100.0).any()), "the ridge grew over the floor"
+    lost = sum(int((spread[k, 0] == 128.0).sum()) == 224 * 224 for k in range(40))
+    assert 0 < lost < 40
+
+
 def reference_scores(onnx_path, patches, poses):
     """PyTorch's scores for the exported model, from the weights saved beside the ONNX."""
     net = load_checkpoint(onnx_path.with_suffix(".pt"))
