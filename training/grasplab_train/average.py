@@ -1,9 +1,11 @@
-"""Average the weights of checkpoints of one training run (stochastic weight averaging, Izmailov et al. 2018).
+"""Average the weights of checkpoints of one training run (stochastic weight averaging, Izmailov et al. 2018),
+or of runs fine-tuned from one start (a model soup, Wortsman et al. 2022).
 
-Checkpoints late in one run sit around the same minimum; their mean is usually flatter and generalises a
-little better than any one of them. A batch-norm layer's running statistics belong to the weights before it,
-so they are not averaged but recomputed: forward passes in training mode over batches drawn as training
-draws them (same sampler, same shares), without gradients.
+Checkpoints late in one run sit around the same minimum, and so do short fine-tunes of one model on other
+data; their mean is usually flatter and generalises a little better than any one of them. A batch-norm
+layer's running statistics belong to the weights before it, so they are not averaged but recomputed:
+forward passes in training mode over batches drawn as training draws them (same sampler, same shares),
+without gradients.
 
     python -m grasplab_train.average --data /tmp/wds4 --channels ir,depth --centred-share 0.25 \
         --out /tmp/swa/grasp-ir-depth /tmp/tr12/grasp-ir-depth.pt /tmp/tr15/grasp-ir-depth.pt
@@ -84,7 +86,8 @@ def add_statistics_arguments(ap: argparse.ArgumentParser, batches: int) -> None:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("checkpoints", nargs="+", type=Path, help="NAME.pt / NAME.ckpt.pt files of one run")
-    ap.add_argument("--data", required=True, type=Path, help="the export the run trained on")
+    ap.add_argument("--data", required=True, type=Path, nargs="+",
+                    help="the export(s) the run trained on, several read as one as train.py reads them")
     ap.add_argument("--out", required=True, type=Path, help="path without extension: writes .pt and .onnx")
     add_statistics_arguments(ap, batches=100)
     args = ap.parse_args(argv)
