@@ -158,23 +158,42 @@ def augment_dark_dropout(patches: torch.Tensor, gen: torch.Generator, share: flo
     smooth = nn.functional.avg_pool2d(lit, 9, stride=1, padding=4, count_include_pad=False)[:, 0]
     threshold = 15 + 55 * torch.rand(len(sel), 1, 1, generator=gen)
     depth = torch.where(smooth < threshold, torch.zeros_like(depth), depth)
-    h, w = depth.shape[1:]
-    cy, cx = h // 2, w // 2
+    side = max(depth.shape[1:])
     for k in range(len(sel)):
         d = depth[k]
         r = REFERENCE_WINDOW
-        if (d[cy - r : cy + r + 1, cx - r : cx + r + 1] > 0).any():
+        if centre_reading(d, r) is not None:
             continue
-        while r < max(h, w):
+        while r < side:
             r += REFERENCE_WINDOW
-            window = d[max(0, cy - r) : cy + r + 1, max(0, cx - r) : cx + r + 1]
-            read = window[window > 0]
-            if len(read):
-                ref = read.median()
-                depth[k] = torch.where(d > 0, (d - ref + 128).clamp(1, 255), d)
+            ref = centre_reading(d, r)
+            if ref is not None:
+                depth[k] = re_reference(d, ref)
                 break
     patches[sel, 1] = depth
     return patches
+
+
+def centre_reading(depth: torch.Tensor, r: int) -> torch.Tensor | None:
+    """The median reading within `r` patch pixels of the centre of a relative depth patch [H, W] (0: no
+    reading), or None where there is none: what the server references a patch to."""
+    h, w = depth.shape
+    cy, cx = h // 2, w // 2
+    window = depth[max(0, cy - r) : cy + r + 1, max(0, cx - r) : cx + r + 1]
+    read = window[window > 0]
+    return read.median() if len(read) else None
+
+
+def re_reference(depth: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
+    """A relative depth patch [H, W] read against the reading `ref` instead (relative-40mm: v - ref + 128,
+    clipped to 1..255); no reading stays 0."""
+    return torch.where(depth > 0, (depth - ref + 128).clamp(1, 255), depth)
+
+
+def square_max(x: torch.Tensor, r: int) -> torch.Tensor:
+    """The maximum of [H, W] over each (2r+1)² square, as a row's then a column's (the same, and far cheaper)."""
+    x = nn.functional.max_pool2d(x[None, None], (1, 2 * r + 1), stride=1, padding=(0, r))
+    return nn.functional.max_pool2d(x, (2 * r + 1, 1), stride=1, padding=(r, 0))[0, 0]
 
 
 def augment_edge_spread(patches: torch.Tensor, gen: torch.Generator, share: float, depth_channel: int,
@@ -192,28 +211,19 @@ def augment_edge_spread(patches: torch.Tensor, gen: torch.Generator, share: floa
     sel = torch.nonzero(torch.rand(n, generator=gen) < share).flatten()
     if len(sel) == 0:
         return patches
-    h, w = patches.shape[2:]
-    cy, cx, r0 = h // 2, w // 2, REFERENCE_WINDOW
     for k in sel.tolist():
         d = patches[k, depth_channel]
         r = int(torch.randint(radius[0], radius[1] + 1, (1,), generator=gen))
         hole = d == 0
-
-        def square_max(x: torch.Tensor) -> torch.Tensor:
-            # A square window's maximum, as a row's then a column's (the same, and far cheaper).
-            x = nn.functional.max_pool2d(x[None, None], (1, 2 * r + 1), stride=1, padding=(0, r))
-            return nn.functional.max_pool2d(x, (2 * r + 1, 1), stride=1, padding=(r, 0))[0, 0]
-
         if torch.rand(1, generator=gen).item() < 0.5:
-            out = square_max(d)
+            out = square_max(d, r)
         else:
             # Holes as 256 so that the minimum passes over them, and stay holes.
-            out = -square_max(-torch.where(hole, torch.full_like(d, 256.0), d))
+            out = -square_max(-torch.where(hole, torch.full_like(d, 256.0), d), r)
             out = torch.where(hole | (out > 255), torch.zeros_like(d), out)
-        centre = out[cy - r0 : cy + r0 + 1, cx - r0 : cx + r0 + 1]
-        read = centre[centre > 0]
-        if len(read):
-            out = torch.where(out > 0, (out - read.median() + 128).clamp(1, 255), out)
+        ref = centre_reading(out, REFERENCE_WINDOW)
+        if ref is not None:
+            out = re_reference(out, ref)
         patches[k, depth_channel] = out
     return patches
 
