@@ -152,6 +152,19 @@ class GraspNet(nn.Module):
         net.load_state_dict(state)
         return net.train(self.training)
 
+    def with_ir(self) -> "GraspNet":
+        """This Depth network as a Depth-IR one (channels "ir,depth": the IR first), computing the same function
+        whatever the IR until trained: the first convolution's IR weights start at zero. A Depth-IR run can so
+        start from a trained Depth model and learn only what the IR adds."""
+        if self.channels != 1:
+            raise ValueError(f"with_ir takes a Depth network (1 channel), not {self.channels} channels")
+        net = GraspNet(2, widths=tuple(self.widths), hidden=self.hidden, local=self.local)
+        state = self.state_dict()
+        w = state["trunk.0.0.weight"]
+        state["trunk.0.0.weight"] = torch.cat([torch.zeros_like(w), w], dim=1)
+        net.load_state_dict(state)
+        return net.train(self.training)
+
     def forward_many(self, patches: torch.Tensor, poses: torch.Tensor) -> torch.Tensor:
         """Logits [B, K, 2] for patches [B, C, 224, 224] and K poses each [B, K, 3]: the trunk once per patch.
 

@@ -250,6 +250,9 @@ def main(argv=None):
                     help="one `grasplab dataset` export, or several trained on as one (same channels and gripper)")
     ap.add_argument("--channels", choices=["ir,depth", "depth"], required=True)
     ap.add_argument("--out", required=True, type=Path, help="path without extension: writes .onnx, .json, .log.jsonl")
+    ap.add_argument("--val-data", type=Path, nargs="+",
+                    help="validate on these exports' validation splits only (default: every --data), e.g. to keep "
+                         "four Depth-IR exports' patches within memory")
     ap.add_argument("--steps", type=int, default=800)
     ap.add_argument("--batch", type=int, default=200)
     ap.add_argument("--lr", type=float, default=1e-3)
@@ -304,20 +307,26 @@ def main(argv=None):
     torch.manual_seed(args.seed)
     gen = torch.Generator().manual_seed(args.seed)
     index = read_index(args.data)
+    val_index = read_index(args.val_data) if args.val_data else index
     # A Depth run with --dark-dropout reads the IR of its training patches too, to find the dark surfaces, and
     # hands the network their depth alone.
     ir_for_dropout = args.dark_dropout > 0 and args.channels == "depth"
     train = Split(args.data, "train", "ir,depth" if ir_for_dropout else args.channels)
-    val = Split(args.data, "val", args.channels)
+    val = Split(args.val_data or args.data, "val", args.channels)
     print(f"train: {train.summary()}\nval: {val.summary()}", flush=True)
     channels = val.patches.shape[1]
     net = GraspNet(channels, widths=tuple(int(w) for w in args.widths.split(",")), hidden=args.hidden, local=args.local)
     first_step, history_before, seconds_before = 1, [], 0.0
-    gained_local = False
+    gained_local = gained_ir = False
     if args.resume:
         net = load_checkpoint(args.resume).train()
         if args.local and not net.local:
             net, gained_local = net.with_local(), True
+        if net.channels == 1 and channels == 2:
+            net, gained_ir = net.with_ir(), True
+        elif net.channels != channels:
+            raise SystemExit(f"--resume {args.resume} has {net.channels} input channel(s); --channels {args.channels} "
+                             f"needs {channels}")
         old_log = args.resume.with_suffix(".log.jsonl")
         history_before = [json.loads(line) for line in old_log.read_text().splitlines() if line.strip()]
         first_step = history_before[-1]["step"] + 1
@@ -325,8 +334,8 @@ def main(argv=None):
     opt = torch.optim.Adam(net.parameters(), lr=args.lr, betas=(0.9, 0.999), eps=1e-8)
     resumed_adam = False
     # Adam's state belongs to the parameters it was saved with; a network that just gained local features
-    # has a wider fc1, so it restarts.
-    if args.resume and args.resume.with_suffix(".opt.pt").exists() and not gained_local:
+    # has a wider fc1 (an IR channel, a wider first convolution), so it restarts.
+    if args.resume and args.resume.with_suffix(".opt.pt").exists() and not (gained_local or gained_ir):
         opt.load_state_dict(torch.load(args.resume.with_suffix(".opt.pt"), weights_only=True))
         resumed_adam = True
     # A positive weight w moves the loss optimum from p to w·p / (w·p + 1 − p): the same ranking, surer positives.
@@ -418,9 +427,10 @@ def main(argv=None):
         "data": {
             "dataset": ", ".join(str(d) for d in args.data),
             "train_scenes": len(index["train"]["scenes"]),
-            "val_scenes": len(index["val"]["scenes"]),
+            "val_scenes": len(val_index["val"]["scenes"]),
             "train_patches": index["train"]["patches"],
-            "val_patches": index["val"]["patches"],
+            "val_patches": val_index["val"]["patches"],
+            "val_dataset": ", ".join(str(d) for d in args.val_data) if args.val_data else None,
             "dataset_seed": index["seed"] if len(args.data) == 1 else [read_index(d)["seed"] for d in args.data],
             "label_rule": index.get("label_rule", "spec5"),
             "tolerance": index.get("tolerance"),
@@ -429,8 +439,10 @@ def main(argv=None):
         "training": {
             "seed": args.seed,
             "steps": last,
-            "resumed": ("continued at step %d from a checkpoint (Adam state %s)"
-                        % (first_step, "restored" if resumed_adam else "restarted")) if args.resume else None,
+            "resumed": ("continued at step %d from a checkpoint (Adam state %s)%s"
+                        % (first_step, "restored" if resumed_adam else "restarted",
+                           ", a Depth model given an IR channel at zero weight (GraspNet.with_ir)" if gained_ir else ""))
+            if args.resume else None,
             "batch": args.batch,
             "optimiser": f"Adam lr {args.lr} with cosine decay to {args.lr_min}, betas 0.9/0.999, eps 1e-8",
             "loss": f"cross-entropy, positive class weight {args.pos_weight}"

@@ -134,6 +134,25 @@ def test_two_steps_export_and_tract_agree(tmp_path):
     card = json.loads(onward.with_suffix(".json").read_text())
     assert [p["training"]["steps"] for p in card["earlier_phases"]][-1] == 5
 
+    # A Depth model resumed as a Depth-IR run gains the IR channel, counts on, says so, and validates on the
+    # exports it is told to; a Depth-IR checkpoint resumed as a Depth run is refused.
+    with_ir = tmp_path / "model" / "with-ir"
+    train.main(["--data", str(tmp_path / "ds"), "--val-data", str(tmp_path / "ds"), "--channels", "ir,depth",
+                "--out", str(with_ir), "--steps", "1", "--batch", "16", "--val-every", "10", "--val-poses", "64",
+                "--local", "--resume", str(onward.with_suffix(".pt"))])
+    assert load_checkpoint(with_ir.with_suffix(".pt")).channels == 2
+    assert steps(with_ir.with_suffix(".log.jsonl")) == [1, 2, 3, 4, 5, 6, 7]
+    card = json.loads(with_ir.with_suffix(".json").read_text())
+    assert "IR channel at zero weight" in card["training"]["resumed"] and card["channels"] == ["ir", "depth"]
+    assert card["data"]["val_dataset"] == str(tmp_path / "ds")
+    try:
+        train.main(small + ["--out", str(tmp_path / "model" / "refused"), "--steps", "1", "--local",
+                            "--resume", str(with_ir.with_suffix(".pt"))])
+    except SystemExit as refused:
+        assert "2 input channel(s)" in str(refused)
+    else:
+        raise AssertionError("a Depth-IR checkpoint resumed as a Depth run")
+
     # A Depth run with the dark dropout reads the IR to find what is dark and trains on the depth alone.
     dark = tmp_path / "model" / "dark"
     train.main(small + ["--out", str(dark), "--steps", "1", "--dark-dropout", "1.0"])
@@ -297,6 +316,32 @@ def test_local_features_start_as_the_same_function_and_read_along_the_axis():
     # theta and theta + pi read the same.
     flipped = local_features(fmap, torch.tensor([[[112.0, 120.0, np.pi]]]))[0, :, 0]
     assert torch.allclose(beside, flipped, atol=1e-6)
+
+
+def test_a_depth_network_given_an_ir_channel_computes_the_same_function_until_trained():
+    torch.manual_seed(2)
+    depth = GraspNet(1, local=True).eval()
+    with torch.no_grad():  # batch-norm statistics away from their defaults, so that the test sees them carried
+        for m in depth.modules():
+            if isinstance(m, torch.nn.BatchNorm2d | torch.nn.BatchNorm1d):
+                m.running_mean.uniform_(-0.5, 0.5)
+                m.running_var.uniform_(0.5, 2.0)
+    both = depth.with_ir().eval()
+    assert both.channels == 2 and both.local
+    patches = torch.rand(3, 2, 224, 224) * 255
+    poses = torch.rand(3, 4, 3) * torch.tensor([223.0, 223.0, np.pi])
+    with torch.no_grad():
+        alone = ServedModel(depth)(patches[:, 1:], poses)
+        assert torch.equal(ServedModel(both)(patches, poses), alone)
+        # The IR does matter once its weights do.
+        both.trunk[0][0].weight[:, 0] += 0.05
+        assert not torch.allclose(ServedModel(both)(patches, poses), alone)
+    try:
+        both.with_ir()
+    except ValueError:
+        pass
+    else:
+        raise AssertionError("a network with IR already took another IR channel")
 
 
 def test_proposed_patches_are_exported_and_drawn_at_their_share(tmp_path):
