@@ -308,6 +308,8 @@ def main(argv=None):
     gen = torch.Generator().manual_seed(args.seed)
     index = read_index(args.data)
     val_index = read_index(args.val_data) if args.val_data else index
+    if args.val_data:
+        read_index(list(args.data) + list(args.val_data))  # raises unless their patches mean the same things
     # A Depth run with --dark-dropout reads the IR of its training patches too, to find the dark surfaces, and
     # hands the network their depth alone.
     ir_for_dropout = args.dark_dropout > 0 and args.channels == "depth"
