@@ -10,6 +10,7 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
 
 from grasplab_train import average, from_onnx, train
@@ -145,13 +146,9 @@ def test_two_steps_export_and_tract_agree(tmp_path):
     card = json.loads(with_ir.with_suffix(".json").read_text())
     assert "IR channel at zero weight" in card["training"]["resumed"] and card["channels"] == ["ir", "depth"]
     assert card["data"]["val_dataset"] == str(tmp_path / "ds")
-    try:
+    with pytest.raises(SystemExit, match=r"2 input channel\(s\)"):
         train.main(small + ["--out", str(tmp_path / "model" / "refused"), "--steps", "1", "--local",
                             "--resume", str(with_ir.with_suffix(".pt"))])
-    except SystemExit as refused:
-        assert "2 input channel(s)" in str(refused)
-    else:
-        raise AssertionError("a Depth-IR checkpoint resumed as a Depth run")
 
     # A Depth run with the dark dropout reads the IR to find what is dark and trains on the depth alone.
     dark = tmp_path / "model" / "dark"
@@ -336,12 +333,8 @@ def test_a_depth_network_given_an_ir_channel_computes_the_same_function_until_tr
         # The IR does matter once its weights do.
         both.trunk[0][0].weight[:, 0] += 0.05
         assert not torch.allclose(ServedModel(both)(patches, poses), alone)
-    try:
+    with pytest.raises(ValueError, match="1 channel"):
         both.with_ir()
-    except ValueError:
-        pass
-    else:
-        raise AssertionError("a network with IR already took another IR channel")
 
 
 def test_proposed_patches_are_exported_and_drawn_at_their_share(tmp_path):
