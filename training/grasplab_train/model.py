@@ -99,10 +99,17 @@ def conv_block(cin: int, cout: int, k: int, stride: int = 1) -> nn.Sequential:
     return nn.Sequential(nn.Conv2d(cin, cout, k, stride=stride, padding=k // 2, bias=False), nn.BatchNorm2d(cout), nn.ReLU())
 
 
+# The network's size unless told otherwise: the trunk's five convolutions' channels and the hidden layers' units.
+DEFAULT_WIDTHS = (8, 16, 16, 16, 16)
+DEFAULT_HIDDEN = 64
+# The trunk's convolutions, as indices into `GraspNet.trunk` (each a conv_block: conv, batch-norm, ReLU).
+TRUNK_CONVS = (0, 2, 4, 5, 6)
+
+
 class GraspNet(nn.Module):
     """The classifier as trained: one pose per patch."""
 
-    def __init__(self, channels: int, widths=(8, 16, 16, 16, 16), hidden: int = 64, local: bool = False):
+    def __init__(self, channels: int, widths=DEFAULT_WIDTHS, hidden: int = DEFAULT_HIDDEN, local: bool = False):
         super().__init__()
         c1, c2, c3, c4, c5 = widths
         self.channels = channels
@@ -162,6 +169,58 @@ class GraspNet(nn.Module):
         state = self.state_dict()
         w = state["trunk.0.0.weight"]
         state["trunk.0.0.weight"] = torch.cat([torch.zeros_like(w), w], dim=1)
+        net.load_state_dict(state)
+        return net.train(self.training)
+
+    def widened(self, widths, hidden: int) -> "GraspNet":
+        """This network with more channels in its convolutions (`widths`, each at least the current one) and more
+        units in its hidden layers (`hidden`), computing the same function until trained (as `with_ir` and
+        `with_local`): every added unit starts with its own random weights in, but nothing of it reaches the
+        units that were there, whose weights from it start at zero (the zero-init form of Net2Net's widening).
+        A wider run can so start from a trained network instead of from scratch."""
+        widths = [int(w) for w in widths]
+        if len(widths) != len(self.widths) or any(n < o for n, o in zip(widths, self.widths)) or hidden < self.hidden:
+            raise ValueError(f"widened takes widths and hidden at least the network's ({self.widths}, {self.hidden}), "
+                             f"not {widths}, {hidden}")
+        net = GraspNet(self.channels, widths=tuple(widths), hidden=hidden, local=self.local)
+        old, state = self.state_dict(), net.state_dict()
+
+        def keep(key: str, rows: int, cols=None):
+            # The old block of the new (randomly initialised) tensor takes the old weights; `cols` lists the old
+            # input columns' places in the new tensor, and the old rows' other columns (the new inputs) start at 0.
+            w, o = state[key].clone(), old[key]
+            if cols is None:
+                w[:rows] = o
+            else:
+                w[:rows] = 0
+                w[:rows, cols] = o
+            state[key] = w
+
+        def keep_bn(prefix: str, rows: int):
+            for name in ("weight", "bias", "running_mean", "running_var"):
+                keep(f"{prefix}.{name}", rows)
+            state[f"{prefix}.num_batches_tracked"] = old[f"{prefix}.num_batches_tracked"]
+
+        cin = self.channels
+        for i, o in zip(TRUNK_CONVS, self.widths):
+            keep(f"trunk.{i}.0.weight", o, torch.arange(cin))
+            keep_bn(f"trunk.{i}.1", o)
+            cin = o
+        # fc1 reads [map (channel-major, MAP_SIDE^2 cells a channel); pose; local (one block of channels a group)].
+        c5_old, c5 = self.widths[-1], widths[-1]
+        cells = MAP_SIDE * MAP_SIDE
+        cols = [torch.arange(c5_old * cells), net.features + torch.arange(POSE_FEATURES)]
+        if self.local:
+            base = net.features + POSE_FEATURES
+            cols += [base + g * c5 + torch.arange(c5_old) for g in range(len(LOCAL_OFFSETS))]
+        keep("fc1.weight", self.hidden, torch.cat(cols))
+        keep("fc1.bias", self.hidden)
+        keep_bn("bn1", self.hidden)
+        keep("fc2.weight", self.hidden, torch.arange(self.hidden))
+        keep("fc2.bias", self.hidden)
+        keep_bn("bn2", self.hidden)
+        keep("fc3.weight", 2, torch.arange(self.hidden))
+        keep("fc3.bias", 2)
         net.load_state_dict(state)
         return net.train(self.training)
 

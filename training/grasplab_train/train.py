@@ -16,7 +16,7 @@ from torch import nn
 
 from .card import phases
 from .data import Split, balanced_batch, read_index
-from .model import LOCAL_OFFSETS, GraspNet, ServedModel, load_checkpoint, rotate, save_checkpoint
+from .model import DEFAULT_HIDDEN, DEFAULT_WIDTHS, LOCAL_OFFSETS, GraspNet, ServedModel, load_checkpoint, rotate, save_checkpoint
 
 
 # Robustness at which a graded positive's target reaches 1 (--graded-floor).
@@ -260,8 +260,11 @@ def main(argv=None):
     ap.add_argument("--val-every", type=int, default=100)
     ap.add_argument("--val-poses", type=int, default=6000)
     ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--widths", default="8,16,16,16,16")
-    ap.add_argument("--hidden", type=int, default=64)
+    ap.add_argument("--widths", type=lambda v: tuple(int(w) for w in v.split(",")), default=None,
+                    help="the trunk's five convolutions' channels (default 8,16,16,16,16); with --resume, wider than "
+                         "the checkpoint's widens it (GraspNet.widened), the same function until trained")
+    ap.add_argument("--hidden", type=int, default=None,
+                    help="units in each hidden layer (default 64); with --resume, as --widths")
     ap.add_argument("--local", action="store_true",
                     help="add local features (the trunk's last map read along each pose's closing axis) to fc1's "
                          "per-pose part; a resumed network without them gets them, starting at zero weight")
@@ -317,11 +320,18 @@ def main(argv=None):
     val = Split(args.val_data or args.data, "val", args.channels)
     print(f"train: {train.summary()}\nval: {val.summary()}", flush=True)
     channels = val.patches.shape[1]
-    net = GraspNet(channels, widths=tuple(int(w) for w in args.widths.split(",")), hidden=args.hidden, local=args.local)
+    net = GraspNet(channels, widths=args.widths or DEFAULT_WIDTHS, hidden=args.hidden or DEFAULT_HIDDEN, local=args.local)
     first_step, history_before, seconds_before = 1, [], 0.0
-    gained_local = gained_ir = False
+    gained_local = gained_ir = widened = False
     if args.resume:
         net = load_checkpoint(args.resume).train()
+        widths, hidden = list(args.widths or net.widths), args.hidden or net.hidden
+        if (widths, hidden) != (net.widths, net.hidden):
+            widened_from = f"widths {net.widths}, hidden {net.hidden}"
+            try:
+                net, widened = net.widened(widths, hidden), True
+            except ValueError as e:
+                raise SystemExit(f"--resume {args.resume}: {e}") from e
         if args.local and not net.local:
             net, gained_local = net.with_local(), True
         if net.channels == 1 and channels == 2:
@@ -336,8 +346,8 @@ def main(argv=None):
     opt = torch.optim.Adam(net.parameters(), lr=args.lr, betas=(0.9, 0.999), eps=1e-8)
     resumed_adam = False
     # Adam's state belongs to the parameters it was saved with; a network that just gained local features
-    # has a wider fc1 (an IR channel, a wider first convolution), so it restarts.
-    if args.resume and args.resume.with_suffix(".opt.pt").exists() and not (gained_local or gained_ir):
+    # has a wider fc1 (an IR channel, a wider first convolution; a widened network, every layer), so it restarts.
+    if args.resume and args.resume.with_suffix(".opt.pt").exists() and not (gained_local or gained_ir or widened):
         opt.load_state_dict(torch.load(args.resume.with_suffix(".opt.pt"), weights_only=True))
         resumed_adam = True
     # A positive weight w moves the loss optimum from p to w·p / (w·p + 1 − p): the same ranking, surer positives.
@@ -443,7 +453,8 @@ def main(argv=None):
             "steps": last,
             "resumed": ("continued at step %d from a checkpoint (Adam state %s)%s"
                         % (first_step, "restored" if resumed_adam else "restarted",
-                           ", a Depth model given an IR channel at zero weight (GraspNet.with_ir)" if gained_ir else ""))
+                           ", a Depth model given an IR channel at zero weight (GraspNet.with_ir)" if gained_ir else "")
+                        + (", widened from %s" % widened_from if widened else ""))
             if args.resume else None,
             "batch": args.batch,
             "optimiser": f"Adam lr {args.lr} with cosine decay to {args.lr_min}, betas 0.9/0.999, eps 1e-8",

@@ -150,6 +150,27 @@ def test_two_steps_export_and_tract_agree(tmp_path):
         train.main(small + ["--out", str(tmp_path / "model" / "refused"), "--steps", "1", "--local",
                             "--resume", str(with_ir.with_suffix(".pt"))])
 
+    # A finished network resumed with more channels and units is widened, counts on, says so, and its ONNX
+    # (every layer of another size) scores through tract as through PyTorch; a narrower one is refused.
+    wider = tmp_path / "model" / "wider"
+    train.main(small + ["--out", str(wider), "--steps", "1", "--local", "--resume", str(onward.with_suffix(".pt")),
+                        "--widths", "8,16,24,24,24", "--hidden", "80"])
+    net = load_checkpoint(wider.with_suffix(".pt"))
+    assert (net.widths, net.hidden) == ([8, 16, 24, 24, 24], 80)
+    assert steps(wider.with_suffix(".log.jsonl")) == [1, 2, 3, 4, 5, 6, 7]
+    card = json.loads(wider.with_suffix(".json").read_text())
+    assert "widened from widths [8, 16, 16, 16, 16], hidden 64" in card["training"]["resumed"]
+    assert "Adam state restarted" in card["training"]["resumed"]
+    assert card["architecture"]["trunk_widths"] == [8, 16, 24, 24, 24] and card["architecture"]["hidden"] == 80
+    np.save(tmp_path / "patches1.npy", patches[:, 1:])
+    run("score-npy", "--model", wider.with_suffix(".onnx"), "--patches", tmp_path / "patches1.npy",
+        "--poses", tmp_path / "poses.npy", "--out", tmp_path / "scores-wider.npy")
+    assert np.max(np.abs(reference_scores(wider.with_suffix(".onnx"), patches[:, 1:], poses)
+                         - np.load(tmp_path / "scores-wider.npy"))) < 1e-4
+    with pytest.raises(SystemExit, match="at least the network's"):
+        train.main(small + ["--out", str(tmp_path / "model" / "refused"), "--steps", "1", "--local",
+                            "--resume", str(wider.with_suffix(".pt")), "--hidden", "64"])
+
     # A Depth run with the dark dropout reads the IR to find what is dark and trains on the depth alone.
     dark = tmp_path / "model" / "dark"
     train.main(small + ["--out", str(dark), "--steps", "1", "--dark-dropout", "1.0"])
@@ -335,6 +356,36 @@ def test_a_depth_network_given_an_ir_channel_computes_the_same_function_until_tr
         assert not torch.allclose(ServedModel(both)(patches, poses), alone)
     with pytest.raises(ValueError, match="1 channel"):
         both.with_ir()
+
+
+def test_a_widened_network_computes_the_same_function_until_trained():
+    torch.manual_seed(3)
+    narrow = GraspNet(2, local=True).eval()
+    with torch.no_grad():  # batch-norm statistics away from their defaults, so that the test sees them carried
+        for m in narrow.modules():
+            if isinstance(m, torch.nn.BatchNorm2d | torch.nn.BatchNorm1d):
+                m.running_mean.uniform_(-0.5, 0.5)
+                m.running_var.uniform_(0.5, 2.0)
+    wide = narrow.widened((12, 16, 24, 24, 32), 96).eval()
+    assert (wide.widths, wide.hidden, wide.channels, wide.local) == ([12, 16, 24, 24, 32], 96, 2, True)
+    patches = torch.rand(3, 2, 224, 224) * 255
+    poses = torch.rand(3, 5, 3) * torch.tensor([223.0, 223.0, np.pi])
+    with torch.no_grad():
+        before = ServedModel(narrow)(patches, poses)
+        assert torch.allclose(ServedModel(wide)(patches, poses), before, atol=1e-6)
+        assert torch.allclose(wide(patches, poses[:, 0]), narrow(patches, poses[:, 0]), atol=1e-5)
+        # Each added part does matter once the weights out of it into a unit that was there do: the last map's
+        # channels into fc1's first unit, the hidden units into fc2's first and into fc3's success output.
+        for weight, row, columns in ((wide.fc1.weight, 0, slice(16 * 14 * 14, 32 * 14 * 14)),
+                                     (wide.fc2.weight, 0, slice(64, 96)), (wide.fc3.weight, 1, slice(64, 96))):
+            saved = weight[row, columns].clone()
+            weight[row, columns] += 1.0
+            assert not torch.allclose(ServedModel(wide)(patches, poses), before, atol=1e-4)
+            weight[row, columns] = saved
+    with pytest.raises(ValueError, match="at least the network's"):
+        wide.widened((8, 16, 16, 16, 16), 96)
+    with pytest.raises(ValueError, match="at least the network's"):
+        wide.widened((12, 16, 24, 24, 32), 64)
 
 
 def test_proposed_patches_are_exported_and_drawn_at_their_share(tmp_path):
