@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import torch
 
-from grasplab_train import average, from_onnx, train
+from grasplab_train import average, fit, from_onnx, train
 from grasplab_train.average import training_batches
 from grasplab_train.data import PROPOSED, Split, balanced_batch, read_index
 from grasplab_train.model import GraspNet, ServedModel, load_checkpoint, local_features, rotate
@@ -57,6 +57,12 @@ def test_two_steps_export_and_tract_agree(tmp_path):
     card = json.loads(out.with_suffix(".json").read_text())
     assert card["channels"] == ["ir", "depth"] and card["training"]["steps"] == 2
     assert 0.0 <= card["metrics_val_poses"]["centred_balanced_accuracy_0.5"] <= 1.0
+    # fit.breakdown reads the run's own figure on the same poses, and takes every one of them apart.
+    val = Split(tmp_path / "ds", "val", "ir,depth")
+    parts = fit.breakdown(load_checkpoint(out.with_suffix(".pt")), val, 64)
+    assert parts["balanced"] == pytest.approx(card["metrics_val_poses"]["centred_balanced_accuracy_0.5"])
+    counted = sum(p["n"] for p in parts["positives"]) + sum(n["n"] for n in parts["negatives"])
+    assert counted == min(64, len(val.centred_first)) and sum(p["n"] for p in parts["positives"]) > 0
 
     # The same inputs through PyTorch (the served form) and through tract.
     patches = np.load(tmp_path / "ds" / "train" / "patches.npy")[:3].astype(np.float32)
