@@ -342,14 +342,21 @@ def test_local_features_start_as_the_same_function_and_read_along_the_axis():
     assert torch.allclose(beside, flipped, atol=1e-6)
 
 
-def test_a_depth_network_given_an_ir_channel_computes_the_same_function_until_trained():
-    torch.manual_seed(2)
-    depth = GraspNet(1, local=True).eval()
-    with torch.no_grad():  # batch-norm statistics away from their defaults, so that the test sees them carried
-        for m in depth.modules():
+def net_with_statistics(channels: int, seed: int) -> GraspNet:
+    """A network in eval mode whose batch-norm statistics are away from their defaults, so that a test of a
+    function-preserving change sees them carried."""
+    torch.manual_seed(seed)
+    net = GraspNet(channels, local=True).eval()
+    with torch.no_grad():
+        for m in net.modules():
             if isinstance(m, torch.nn.BatchNorm2d | torch.nn.BatchNorm1d):
                 m.running_mean.uniform_(-0.5, 0.5)
                 m.running_var.uniform_(0.5, 2.0)
+    return net
+
+
+def test_a_depth_network_given_an_ir_channel_computes_the_same_function_until_trained():
+    depth = net_with_statistics(1, 2)
     both = depth.with_ir().eval()
     assert both.channels == 2 and both.local
     patches = torch.rand(3, 2, 224, 224) * 255
@@ -365,13 +372,7 @@ def test_a_depth_network_given_an_ir_channel_computes_the_same_function_until_tr
 
 
 def test_a_widened_network_computes_the_same_function_until_trained():
-    torch.manual_seed(3)
-    narrow = GraspNet(2, local=True).eval()
-    with torch.no_grad():  # batch-norm statistics away from their defaults, so that the test sees them carried
-        for m in narrow.modules():
-            if isinstance(m, torch.nn.BatchNorm2d | torch.nn.BatchNorm1d):
-                m.running_mean.uniform_(-0.5, 0.5)
-                m.running_var.uniform_(0.5, 2.0)
+    narrow = net_with_statistics(2, 3)
     wide = narrow.widened((12, 16, 24, 24, 32), 96).eval()
     assert (wide.widths, wide.hidden, wide.channels, wide.local) == ([12, 16, 24, 24, 32], 96, 2, True)
     patches = torch.rand(3, 2, 224, 224) * 255
