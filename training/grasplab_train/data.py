@@ -177,3 +177,10 @@ def balanced_batch(split: Split, size: int, gen: torch.Generator, hard_share: fl
     hard = split.hard[torch.randint(len(split.hard), (n_hard,), generator=gen)] if n_hard else split.hard[:0]
     neg = split.negative[torch.randint(len(split.negative), (n_neg - n_hard,), generator=gen)]
     return torch.cat([pos, hard, neg])
+
+
+def centred_poses(split: Split, count: int) -> torch.Tensor:
+    """`count` of the centred patches' own poses (the question `/classify` asks), always the same draw for a
+    split: what a training run validates on (`val_centred_balanced`) and what `fit` takes apart."""
+    order = torch.randperm(len(split.centred_first), generator=torch.Generator().manual_seed(98))
+    return split.centred_first[order[:count]]

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .data import Split
+from .data import Split, centred_poses
 from .model import GraspNet, load_checkpoint
 from .train import balanced, evaluate
 
@@ -26,12 +26,6 @@ from .train import balanced, evaluate
 BANDS = ((0.0, 0.2), (0.2, 0.4), (0.4, 0.6), (0.6, 0.8), (0.8, 1.0))
 # pose_kind names (src/dataset.rs, PoseKind).
 KINDS = {0: "label grid", 1: "uniform", 2: "exact positive", 3: "hard (beside a positive)", 4: "centre", 5: "proposed"}
-
-
-def centred_poses(split: Split, count: int) -> torch.Tensor:
-    """The centred patches' own poses that a training run validates on (its seed, its order), `count` of them."""
-    order = torch.randperm(len(split.centred_first), generator=torch.Generator().manual_seed(98))
-    return split.centred_first[order[:count]]
 
 
 def breakdown(net: GraspNet, split: Split, count: int) -> dict:

@@ -15,7 +15,7 @@ import torch
 from torch import nn
 
 from .card import phases
-from .data import Split, balanced_batch, read_index
+from .data import Split, balanced_batch, centred_poses, read_index
 from .model import DEFAULT_HIDDEN, DEFAULT_WIDTHS, LOCAL_OFFSETS, GraspNet, ServedModel, load_checkpoint, rotate, save_checkpoint
 
 
@@ -355,8 +355,7 @@ def main(argv=None):
     val_idx = torch.randperm(len(val), generator=torch.Generator().manual_seed(99))[: args.val_poses]
     val_truth = val.success[val_idx].numpy()
     # The served question: the pose each centred validation patch was cut for (SPEC §9's balanced accuracy).
-    centred_idx = val.centred_first[torch.randperm(len(val.centred_first), generator=torch.Generator().manual_seed(98))
-                                    [: args.val_poses]]
+    centred_idx = centred_poses(val, args.val_poses)
     centred_truth = val.success[centred_idx].numpy()
 
     args.out.parent.mkdir(parents=True, exist_ok=True)
