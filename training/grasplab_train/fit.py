@@ -18,14 +18,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .data import Split, centred_poses
+from .data import HARD, PROPOSED, Split, centred_poses
 from .model import GraspNet, load_checkpoint
 from .train import balanced, evaluate
 
 # Robustness bands of the positives (the share of exact positives within the tolerance of the pose).
 BANDS = ((0.0, 0.2), (0.2, 0.4), (0.4, 0.6), (0.6, 0.8), (0.8, 1.0))
-# pose_kind names (src/dataset.rs, PoseKind).
-KINDS = {0: "label grid", 1: "uniform", 2: "exact positive", 3: "hard (beside a positive)", 4: "centre", 5: "proposed"}
+# pose_kind names (src/dataset.rs, PoseKind); the two kinds training tells apart by the numbers data.py states.
+KINDS = {0: "label grid", 1: "uniform", 2: "exact positive", HARD: "hard (beside a positive)", 4: "centre",
+         PROPOSED: "proposed"}
 
 
 def breakdown(net: GraspNet, split: Split, count: int) -> dict:
