@@ -35,10 +35,17 @@ def _patches(dirs: list[Path], channels: list[int]) -> np.ndarray:
 
 class Split:
     """One split (train/ or val/) held in memory as tensors; given several exports, their splits one after
-    another (poses keep pointing at their own patches)."""
+    another (poses keep pointing at their own patches).
 
-    def __init__(self, root: Path | list[Path], name: str, channels: str):
+    `weights` (one whole number per export, default all 1) is how often each export's poses stand in the pools
+    that `balanced_batch` draws from: an export of weight 2 is drawn twice as often as its size alone would
+    have it, without a second copy of its patches. `positive` and `negative` stay each pose once (what
+    `more_poses` and the counts read); the weighted pools are the `draw_*` ones."""
+
+    def __init__(self, root: Path | list[Path], name: str, channels: str, weights: list[int] | None = None):
         dirs = [r / name for r in _roots(root)]
+        if weights is not None and (len(weights) != len(dirs) or any(w < 1 for w in weights)):
+            raise ValueError(f"weights {weights} must be one whole number >= 1 for each of the {len(dirs)} exports")
         self.patches = torch.from_numpy(_patches(dirs, CHANNELS[channels]))
         poses, pose_patch, success, robustness, kind, patch_class = [], [], [], [], [], []
         for d in dirs:
@@ -91,6 +98,14 @@ class Split:
         grid = torch.arange(n + 1)
         self.pos_start = torch.searchsorted(self.pose_patch[self.positive].contiguous(), grid)
         self.neg_start = torch.searchsorted(self.pose_patch[self.negative].contiguous(), grid)
+        # The pools balanced_batch draws from, each pose repeated by its export's weight.
+        self.weights = list(weights) if weights is not None else [1] * len(dirs)
+        repeats = torch.tensor(self.weights)[self.patch_source[self.pose_patch]]
+        def weighted(pool: torch.Tensor) -> torch.Tensor:
+            return pool if max(self.weights) == 1 else pool.repeat_interleave(repeats[pool])
+        self.draw_positive, self.draw_negative, self.draw_hard = map(weighted, (self.positive, self.negative, self.hard))
+        self.draw_centred_positive, self.draw_centred_negative = map(weighted, (self.centred_positive, self.centred_negative))
+        self.draw_proposed_positive, self.draw_proposed_negative = map(weighted, (self.proposed_positive, self.proposed_negative))
 
     def __len__(self):
         return len(self.success)
@@ -158,24 +173,25 @@ def balanced_batch(split: Split, size: int, gen: torch.Generator, hard_share: fl
     without, negatives are drawn uniformly, so hard ones come in the export's own proportion. With
     `centred_share` (and centred patches in the export), that share of the batch is drawn the same way from the
     poses of centred patches only, and with `proposed_share` a share from the proposed poses (`PROPOSED`).
+    Every pool is the split's weighted one (`Split`'s `weights`).
     """
     n_prop = (int(round(size * proposed_share))
-              if len(split.proposed_positive) and len(split.proposed_negative) else 0)
+              if len(split.draw_proposed_positive) and len(split.draw_proposed_negative) else 0)
     if n_prop:
-        drawn = _coin_flip_draw(split.proposed_positive, split.proposed_negative, n_prop, gen)
+        drawn = _coin_flip_draw(split.draw_proposed_positive, split.draw_proposed_negative, n_prop, gen)
         rest = balanced_batch(split, size - n_prop, gen, hard_share, centred_share * size / max(1, size - n_prop))
         return torch.cat([drawn, rest])
-    n_centred = int(round(size * centred_share)) if len(split.centred_positive) and len(split.centred_negative) else 0
+    n_centred = int(round(size * centred_share)) if len(split.draw_centred_positive) and len(split.draw_centred_negative) else 0
     if n_centred:
-        drawn = _coin_flip_draw(split.centred_positive, split.centred_negative, n_centred, gen)
+        drawn = _coin_flip_draw(split.draw_centred_positive, split.draw_centred_negative, n_centred, gen)
         return torch.cat([drawn, balanced_batch(split, size - n_centred, gen, hard_share)])
     coin = torch.rand(size, generator=gen) < 0.5
     n_pos = int(coin.sum())
-    pos = split.positive[torch.randint(len(split.positive), (n_pos,), generator=gen)]
+    pos = split.draw_positive[torch.randint(len(split.draw_positive), (n_pos,), generator=gen)]
     n_neg = size - n_pos
-    n_hard = int(round(n_neg * hard_share)) if hard_share is not None and len(split.hard) else 0
-    hard = split.hard[torch.randint(len(split.hard), (n_hard,), generator=gen)] if n_hard else split.hard[:0]
-    neg = split.negative[torch.randint(len(split.negative), (n_neg - n_hard,), generator=gen)]
+    n_hard = int(round(n_neg * hard_share)) if hard_share is not None and len(split.draw_hard) else 0
+    hard = split.draw_hard[torch.randint(len(split.draw_hard), (n_hard,), generator=gen)] if n_hard else split.draw_hard[:0]
+    neg = split.draw_negative[torch.randint(len(split.draw_negative), (n_neg - n_hard,), generator=gen)]
     return torch.cat([pos, hard, neg])
 
 

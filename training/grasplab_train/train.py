@@ -248,6 +248,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--data", required=True, type=Path, nargs="+",
                     help="one `grasplab dataset` export, or several trained on as one (same channels and gripper)")
+    ap.add_argument("--data-weight", type=int, nargs="+", default=None,
+                    help="one whole number per --data export: how many times as often as its size alone gives each "
+                         "export's poses are drawn (default: 1 each), e.g. --data-weight 1 1 2 1 for the third twice")
     ap.add_argument("--channels", choices=["ir,depth", "depth"], required=True)
     ap.add_argument("--out", required=True, type=Path, help="path without extension: writes .onnx, .json, .log.jsonl")
     ap.add_argument("--val-data", type=Path, nargs="+",
@@ -316,7 +319,9 @@ def main(argv=None):
     # A Depth run with --dark-dropout reads the IR of its training patches too, to find the dark surfaces, and
     # hands the network their depth alone.
     ir_for_dropout = args.dark_dropout > 0 and args.channels == "depth"
-    train = Split(args.data, "train", "ir,depth" if ir_for_dropout else args.channels)
+    if args.data_weight is not None and len(args.data_weight) != len(args.data):
+        raise SystemExit(f"--data-weight has {len(args.data_weight)} numbers for {len(args.data)} --data exports")
+    train = Split(args.data, "train", "ir,depth" if ir_for_dropout else args.channels, args.data_weight)
     val = Split(args.val_data or args.data, "val", args.channels)
     print(f"train: {train.summary()}\nval: {val.summary()}", flush=True)
     channels = val.patches.shape[1]
@@ -437,6 +442,7 @@ def main(argv=None):
         "patch_sizing": "side = fx * 2 * stroke / z at the pose centre (SPEC §5), fx from the scene",
         "data": {
             "dataset": ", ".join(str(d) for d in args.data),
+            "data_weight": args.data_weight,
             "train_scenes": len(index["train"]["scenes"]),
             "val_scenes": len(val_index["val"]["scenes"]),
             "train_patches": index["train"]["patches"],

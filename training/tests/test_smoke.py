@@ -47,15 +47,27 @@ def test_two_steps_export_and_tract_agree(tmp_path):
     assert torch.equal(both.pose_patch[n:], split.pose_patch + m) and torch.equal(both.patches[m:], split.patches)
     assert torch.equal(both.kind[n:], split.kind) and torch.equal(both.robustness[n:], split.robustness)
     assert torch.equal(both.pos_start[m:], split.pos_start + len(split.positive))
+    # Weighted: the second export's poses stand three times in the pools drawn from, its patches once.
+    weighted = Split([tmp_path / "ds", tmp_path / "ds"], "train", "depth", weights=[1, 3])
+    assert len(weighted.patches) == 2 * m and torch.equal(weighted.positive, both.positive)
+    assert len(weighted.draw_positive) == 4 * len(split.positive) and len(weighted.draw_hard) == 4 * len(split.hard)
+    assert len(weighted.draw_centred_negative) == 4 * len(split.centred_negative)
+    drawn = balanced_batch(weighted, 4000, torch.Generator().manual_seed(1), centred_share=0.25)
+    second = float((weighted.pose_patch[drawn] >= m).float().mean())
+    assert 0.7 < second < 0.8, second
+    assert float((both.pose_patch[balanced_batch(both, 4000, torch.Generator().manual_seed(1))] >= m).float().mean()) < 0.55
+    with pytest.raises(ValueError):
+        Split([tmp_path / "ds", tmp_path / "ds"], "train", "depth", weights=[1])
     twice = read_index([tmp_path / "ds", tmp_path / "ds"])
     assert twice["train"]["patches"] == 2 * index["train"]["patches"]
     assert len(twice["val"]["scenes"]) == 2 * len(index["val"]["scenes"])
 
     out = tmp_path / "model" / "tiny"
     train.main(["--data", str(tmp_path / "ds"), "--channels", "ir,depth", "--out", str(out), "--steps", "2",
-                "--batch", "16", "--val-every", "1", "--val-poses", "64"])
+                "--batch", "16", "--val-every", "1", "--val-poses", "64", "--data-weight", "2"])
     card = json.loads(out.with_suffix(".json").read_text())
     assert card["channels"] == ["ir", "depth"] and card["training"]["steps"] == 2
+    assert card["data"]["data_weight"] == [2]
     assert 0.0 <= card["metrics_val_poses"]["centred_balanced_accuracy_0.5"] <= 1.0
     # fit.breakdown reads the run's own figure on the same poses, and takes every one of them apart.
     val = Split(tmp_path / "ds", "val", "ir,depth")
