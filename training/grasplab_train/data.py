@@ -33,6 +33,12 @@ def _patches(dirs: list[Path], channels: list[int]) -> np.ndarray:
     return out
 
 
+def check_weights(weights: list[int] | None, exports: int) -> None:
+    """Raises ValueError unless `weights` is None or one whole number >= 1 for each of `exports` exports."""
+    if weights is not None and (len(weights) != exports or any(w < 1 for w in weights)):
+        raise ValueError(f"weights {weights} must be one whole number >= 1 for each of the {exports} exports")
+
+
 class Split:
     """One split (train/ or val/) held in memory as tensors; given several exports, their splits one after
     another (poses keep pointing at their own patches).
@@ -44,8 +50,7 @@ class Split:
 
     def __init__(self, root: Path | list[Path], name: str, channels: str, weights: list[int] | None = None):
         dirs = [r / name for r in _roots(root)]
-        if weights is not None and (len(weights) != len(dirs) or any(w < 1 for w in weights)):
-            raise ValueError(f"weights {weights} must be one whole number >= 1 for each of the {len(dirs)} exports")
+        check_weights(weights, len(dirs))
         self.patches = torch.from_numpy(_patches(dirs, CHANNELS[channels]))
         poses, pose_patch, success, robustness, kind, patch_class = [], [], [], [], [], []
         for d in dirs:
@@ -98,11 +103,16 @@ class Split:
         grid = torch.arange(n + 1)
         self.pos_start = torch.searchsorted(self.pose_patch[self.positive].contiguous(), grid)
         self.neg_start = torch.searchsorted(self.pose_patch[self.negative].contiguous(), grid)
-        # The pools balanced_batch draws from, each pose repeated by its export's weight.
-        self.weights = list(weights) if weights is not None else [1] * len(dirs)
-        repeats = torch.tensor(self.weights)[self.patch_source[self.pose_patch]]
-        def weighted(pool: torch.Tensor) -> torch.Tensor:
-            return pool if max(self.weights) == 1 else pool.repeat_interleave(repeats[pool])
+        # The pools balanced_batch draws from, each pose repeated by its export's weight (unweighted: the
+        # pools themselves, with no per-pose gather).
+        if weights is None or max(weights) == 1:
+            def weighted(pool: torch.Tensor) -> torch.Tensor:
+                return pool
+        else:
+            repeats = torch.tensor(weights)[self.patch_source[self.pose_patch]]
+
+            def weighted(pool: torch.Tensor) -> torch.Tensor:
+                return pool.repeat_interleave(repeats[pool])
         self.draw_positive, self.draw_negative, self.draw_hard = map(weighted, (self.positive, self.negative, self.hard))
         self.draw_centred_positive, self.draw_centred_negative = map(weighted, (self.centred_positive, self.centred_negative))
         self.draw_proposed_positive, self.draw_proposed_negative = map(weighted, (self.proposed_positive, self.proposed_negative))

@@ -15,7 +15,7 @@ import torch
 from torch import nn
 
 from .card import phases
-from .data import Split, balanced_batch, centred_poses, read_index
+from .data import Split, balanced_batch, centred_poses, check_weights, read_index
 from .model import DEFAULT_HIDDEN, DEFAULT_WIDTHS, LOCAL_OFFSETS, GraspNet, ServedModel, load_checkpoint, rotate, save_checkpoint
 
 
@@ -308,6 +308,10 @@ def main(argv=None):
                     help="every N steps write OUT.ckpt.pt, OUT.ckpt.opt.pt and OUT.ckpt.log.jsonl, so that a run "
                          "killed at any point resumes with --resume OUT.ckpt.pt (0: only at the end)")
     args = ap.parse_args(argv)
+    try:
+        check_weights(args.data_weight, len(args.data))
+    except ValueError as e:
+        raise SystemExit(f"--data-weight: {e}") from e
 
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
@@ -319,8 +323,6 @@ def main(argv=None):
     # A Depth run with --dark-dropout reads the IR of its training patches too, to find the dark surfaces, and
     # hands the network their depth alone.
     ir_for_dropout = args.dark_dropout > 0 and args.channels == "depth"
-    if args.data_weight is not None and len(args.data_weight) != len(args.data):
-        raise SystemExit(f"--data-weight has {len(args.data_weight)} numbers for {len(args.data)} --data exports")
     train = Split(args.data, "train", "ir,depth" if ir_for_dropout else args.channels, args.data_weight)
     val = Split(args.val_data or args.data, "val", args.channels)
     print(f"train: {train.summary()}\nval: {val.summary()}", flush=True)
