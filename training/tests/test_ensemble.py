@@ -5,24 +5,20 @@ Joins the shipped models in ../models and runs all three through the `grasplab` 
 """
 
 import json
-import os
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import onnx
 import pytest
 
+from grasplab_bin import ROOT, run
 from grasplab_train import ensemble
 
-ROOT = Path(__file__).resolve().parents[2]
-BIN = Path(os.environ.get("GRASPLAB_BIN", ROOT / "target" / "debug" / "grasplab"))
 MODELS = ROOT / "models"
 
 
 def scores(model: Path, patches: Path, poses: Path, out: Path) -> np.ndarray:
-    subprocess.run([str(BIN), "score-npy", "--model", str(model), "--patches", str(patches), "--poses", str(poses),
-                    "--out", str(out)], check=True, capture_output=True)
+    run("score-npy", "--model", model, "--patches", patches, "--poses", poses, "--out", out)
     return np.load(out)
 
 

@@ -2,17 +2,13 @@
 its scenes measured by `grasplab eval` without labels."""
 
 import json
-import os
-import subprocess
-from pathlib import Path
 
 import numpy as np
 
+from grasplab_bin import ROOT, run
 from grasplab_train import foreign
 from grasplab_train.foreign import Camera, Prim, cast, second_imager_sees
 
-ROOT = Path(__file__).resolve().parents[2]
-BIN = Path(os.environ.get("GRASPLAB_BIN", ROOT / "target" / "debug" / "grasplab"))
 FLOOR = Prim("box", (1.0, 1.0, 0.5), np.eye(3), (0, 0, -0.5), 0.5)
 
 
@@ -94,11 +90,9 @@ def test_eval_measures_foreign_scenes_without_labels(tmp_path):
     meta = json.loads((out / "f0.json").read_text())
     assert meta["family"] == "f-cups" and meta["depth_scale"] in foreign.DEPTH_UNITS
     store = tmp_path / "store"
-    subprocess.run([str(BIN), "import", str(out), "--data", str(store), "--folder", "foreign"], check=True,
-                   capture_output=True)
+    run("import", out, "--data", store, "--folder", "foreign")
     report = tmp_path / "eval.json"
-    subprocess.run([str(BIN), "eval", "--data", str(store), "--models", str(ROOT / "models"), "--model",
-                    "grasp-depth", "--all", "--no-tables", "--balanced-poses", "20", "--json", str(report)],
-                   check=True, capture_output=True)
+    run("eval", "--data", store, "--models", ROOT / "models", "--model", "grasp-depth", "--all", "--no-tables",
+        "--balanced-poses", "20", "--json", report)
     rows = {r["folder"]: r for r in json.loads(report.read_text())["balanced"]}
     assert {"foreign/f-cups", "foreign/f-pegs", "all"} <= set(rows)

@@ -5,25 +5,16 @@ dataset and to run the ONNX through tract.
 """
 
 import json
-import os
-import subprocess
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
+from grasplab_bin import run
 from grasplab_train import average, fit, from_onnx, train
 from grasplab_train.average import training_batches
 from grasplab_train.data import PROPOSED, Split, balanced_batch, read_index
 from grasplab_train.model import GraspNet, ServedModel, load_checkpoint, local_features, rotate
-
-ROOT = Path(__file__).resolve().parents[2]
-BIN = Path(os.environ.get("GRASPLAB_BIN", ROOT / "target" / "debug" / "grasplab"))
-
-
-def run(*args):
-    subprocess.run([str(BIN), *map(str, args)], check=True, capture_output=True)
 
 
 def test_two_steps_export_and_tract_agree(tmp_path):
