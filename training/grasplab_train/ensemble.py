@@ -31,15 +31,15 @@ def join(paths: list[Path], name: str) -> tuple[onnx.ModelProto, dict]:
         raise ValueError("an ensemble needs two models or more")
     cards = [card_of(p) for p in paths]
     channels = cards[0]["channels"]
-    first = onnx.load(str(paths[0]))
+    served = [onnx.load(str(p)) for p in paths]
     nodes, inits = [], []
     outputs = []
-    for i, (path, card) in enumerate(zip(paths, cards)):
+    for i, (path, card, member) in enumerate(zip(paths, cards, served)):
         missing = [c for c in card["channels"] if c not in channels]
         if missing:
             raise ValueError(f"{path}: channels {missing} are not among the first model's {channels}")
         prefix = f"m{i}_"
-        m = compose.add_prefix(onnx.load(str(path)), prefix)
+        m = compose.add_prefix(member, prefix)
         patches = "patches"
         if card["channels"] != channels:
             # gather this member's planes, in its order, from the joined input
@@ -53,12 +53,8 @@ def join(paths: list[Path], name: str) -> tuple[onnx.ModelProto, dict]:
         nodes += list(m.graph.node)
         inits += list(m.graph.initializer)
         outputs.append(f"{prefix}success")
-    total = outputs[0]
-    for k, out in enumerate(outputs[1:]):
-        nodes.append(helper.make_node("Add", [total, out], [f"sum{k}"]))
-        total = f"sum{k}"
-    inits.append(helper.make_tensor("share", TensorProto.FLOAT, [], [1.0 / len(outputs)]))
-    nodes.append(helper.make_node("Mul", [total, "share"], ["success"]))
+    nodes.append(helper.make_node("Mean", outputs, ["success"]))
+    first = served[0]
     graph = helper.make_graph(nodes, name, list(first.graph.input), list(first.graph.output), inits)
     model = helper.make_model(graph, opset_imports=first.opset_import)
     onnx.checker.check_model(model)
