@@ -712,14 +712,44 @@ pub fn ground_truth_on_sensor(
     Ok(kept)
 }
 
+/// One returned grasp as [`detection_quality`] judged it, for a closer look at which were wrong.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct JudgedGrasp {
+    /// Centre x in pixels.
+    pub x: f64,
+    /// Centre y in pixels.
+    pub y: f64,
+    /// Closing-axis angle in radians.
+    pub theta: f64,
+    /// The network's score, where the detector has one.
+    pub score: Option<f32>,
+    /// Correct: positive under SPEC §3 on the noise-free depth within 2 px and 10°.
+    pub correct: bool,
+}
+
+/// One scene's grasps from one detector, best first, each judged.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct SceneGrasps {
+    /// The scene's id in the store.
+    pub scene: i64,
+    /// Its folder in the scene tree.
+    pub folder: String,
+    /// Its display name.
+    pub name: String,
+    /// Its grasps in the detector's order.
+    pub grasps: Vec<JudgedGrasp>,
+}
+
 /// Detection quality on the scenes of `store` that have a noise-free depth, for each detector
-/// (SPEC §9).
+/// (SPEC §9), and, if `keep` names one of them by index, its judged grasps scene by scene.
 pub fn detection_quality(
     store: &Store,
     model: &Model,
     scene_ids: &[i64],
     detectors: &[(String, Detector)],
-) -> Result<Vec<DetectionQuality>, EvalError> {
+    keep: Option<usize>,
+) -> Result<(Vec<DetectionQuality>, Vec<SceneGrasps>), EvalError> {
+    let mut kept: Vec<SceneGrasps> = Vec::new();
     let mut out: Vec<DetectionQuality> =
         detectors.iter().map(|(name, _)| DetectionQuality { name: name.clone(), ..Default::default() }).collect();
     let mut elapsed = vec![0.0f64; detectors.len()];
@@ -743,6 +773,14 @@ pub fn detection_quality(
                     scored[k].push((score, h.is_some()));
                 }
             }
+            if keep == Some(k) {
+                let grasps = found
+                    .iter()
+                    .zip(&hits)
+                    .map(|(&(g, score), h)| JudgedGrasp { x: g.x, y: g.y, theta: g.theta, score, correct: h.is_some() })
+                    .collect();
+                kept.push(SceneGrasps { scene: id, folder: info.folder.clone(), name: info.name.clone(), grasps });
+            }
             if detector.needs_reference() {
                 let right: Vec<bool> = hits.iter().map(Option::is_some).collect();
                 hits = right_first(&hits, &right);
@@ -754,7 +792,7 @@ pub fn detection_quality(
         q.ms_per_scene = if q.scenes == 0 { 0.0 } else { ms / q.scenes as f64 };
         q.score_roc_area = roc_area(scored);
     }
-    Ok(out)
+    Ok((out, kept))
 }
 
 /// The detection measures as a table.

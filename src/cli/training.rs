@@ -188,6 +188,11 @@ pub struct EvalArgs {
     /// depth (synthetic): P@1, P@5, P@10, precision and coverage per method (SPEC §9).
     #[arg(long)]
     multigrasp: bool,
+    /// With --multigrasp, also write the default method's grasps of every scene as JSON lines
+    /// (`{scene, folder, name, grasps: [{x, y, theta, score, correct}]}`, best first), to see
+    /// which were wrong and where.
+    #[arg(long, requires = "multigrasp")]
+    grasps_json: Option<PathBuf>,
     /// Skip the thesis's tables (both protocols), e.g. to measure detection alone.
     #[arg(long)]
     no_tables: bool,
@@ -326,9 +331,23 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
             println!("({:.1} s)", started.elapsed().as_secs_f64());
         }
     }
+    let mut detection = Vec::new();
     if a.multigrasp {
-        let rows = evaluate::detection_quality(&store, &model, &exact_scenes, &detectors()).plain()?;
+        let detectors = detectors();
+        // The method a request gets by default.
+        let default = Detector::Multigrasp(multigrasp::Options::default());
+        let keep = a.grasps_json.as_ref().and_then(|_| detectors.iter().position(|(_, d)| *d == default));
+        let (rows, grasps) = evaluate::detection_quality(&store, &model, &exact_scenes, &detectors, keep).plain()?;
         println!("{}", evaluate::format_detection(&rows));
+        if let Some(p) = &a.grasps_json {
+            let mut lines = String::new();
+            for scene in &grasps {
+                lines += &serde_json::to_string(scene).context("cannot encode the grasps")?;
+                lines.push('\n');
+            }
+            write(p, lines.as_bytes())?;
+        }
+        detection = rows;
     }
     if let Some(p) = &a.json {
         /// The JSON report: the tables' fields as before, the balanced accuracy and the tables as served beside.
@@ -341,6 +360,8 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
             /// The row at 0.9 as scene-bootstrap intervals, in the thesis's protocol and as served.
             interval_09: Option<evaluate::Interval>,
             served_interval_09: Option<evaluate::Interval>,
+            /// With --multigrasp, one row per detector.
+            detection: &'a [evaluate::DetectionQuality],
         }
         let json = Json {
             report: &tables.thesis,
@@ -348,6 +369,7 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
             served: &tables.served,
             interval_09,
             served_interval_09,
+            detection: &detection,
         };
         write(p, serde_json::to_string_pretty(&json).context("cannot encode the report")?.as_bytes())?;
     }

@@ -204,6 +204,30 @@ fn eval_measures_unlabelled_scenes_by_their_noise_free_depth() {
     let common = ["eval", "--data", &p(&store), "--models", &p(&models), "--model", "grasp-depth", "--all"];
     let out = grasplab(&[&common[..], &["--no-tables", "--balanced-poses", "10"]].concat());
     assert!(out.contains("| all | 2 | 20 |"), "{out}");
+    // Detection: the default method's grasps, each judged, are what its row counts.
+    let (lines, json) = (dir.path().join("grasps.jsonl"), dir.path().join("report.json"));
+    let flags =
+        ["--no-tables", "--balanced-poses", "0", "--multigrasp", "--grasps-json", &p(&lines), "--json", &p(&json)];
+    grasplab(&[&common[..], &flags].concat());
+    let scenes: Vec<serde_json::Value> =
+        std::fs::read_to_string(&lines).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(scenes.len(), 2, "{scenes:?}");
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let row = report["detection"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["name"].as_str().unwrap().starts_with("exact (default)"));
+    let row = row.expect("the default method's row");
+    let grasps: Vec<&serde_json::Value> = scenes.iter().flat_map(|s| s["grasps"].as_array().unwrap()).collect();
+    let correct = grasps.iter().filter(|g| g["correct"].as_bool().unwrap()).count();
+    assert!(!grasps.is_empty() && grasps.iter().all(|g| g["score"].is_number()), "{grasps:?}");
+    assert_eq!(
+        (grasps.len() as u64, correct as u64),
+        (row["returned"].as_u64().unwrap(), row["correct"].as_u64().unwrap())
+    );
+    let best: u64 = scenes.iter().map(|s| s["grasps"][0]["correct"].as_bool().map_or(0, u64::from)).sum();
+    assert_eq!(best, row["at_k"][0][0].as_u64().unwrap(), "P@1 counts each scene's first grasp");
     // Without --no-tables the tables, having no labels, are skipped and said to be.
     let skipped = Command::new(env!("CARGO_BIN_EXE_grasplab"))
         .args([&common[..], &["--balanced-poses", "10"]].concat())
