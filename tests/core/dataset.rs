@@ -222,6 +222,7 @@ fn eval_measures_unlabelled_scenes_by_their_noise_free_depth() {
     let grasps: Vec<&serde_json::Value> = scenes.iter().flat_map(|s| s["grasps"].as_array().unwrap()).collect();
     let correct = grasps.iter().filter(|g| g["correct"].as_bool().unwrap()).count();
     assert!(!grasps.is_empty() && grasps.iter().all(|g| g["score"].is_number()), "{grasps:?}");
+    assert!(correct > 0, "none of {} correct", grasps.len());
     assert_eq!(
         (grasps.len() as u64, correct as u64),
         (row["returned"].as_u64().unwrap(), row["correct"].as_u64().unwrap())
