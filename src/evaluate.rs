@@ -715,12 +715,9 @@ pub fn ground_truth_on_sensor(
 /// One returned grasp as [`detection_quality`] judged it, for a closer look at which were wrong.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct JudgedGrasp {
-    /// Centre x in pixels.
-    pub x: f64,
-    /// Centre y in pixels.
-    pub y: f64,
-    /// Closing-axis angle in radians.
-    pub theta: f64,
+    /// The grasp, its fields inline (`x`, `y`, `theta`).
+    #[serde(flatten)]
+    pub pose: GraspPose,
     /// The network's score, where the detector has one.
     pub score: Option<f32>,
     /// Correct: positive under SPEC §3 on the noise-free depth within 2 px and 10°.
@@ -777,7 +774,7 @@ pub fn detection_quality(
                 let grasps = found
                     .iter()
                     .zip(&hits)
-                    .map(|(&(g, score), h)| JudgedGrasp { x: g.x, y: g.y, theta: g.theta, score, correct: h.is_some() })
+                    .map(|(&(pose, score), h)| JudgedGrasp { pose, score, correct: h.is_some() })
                     .collect();
                 kept.push(SceneGrasps { scene: id, folder: info.folder.clone(), name: info.name.clone(), grasps });
             }

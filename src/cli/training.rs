@@ -331,8 +331,7 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
             println!("({:.1} s)", started.elapsed().as_secs_f64());
         }
     }
-    let mut detection = Vec::new();
-    if a.multigrasp {
+    let detection = if a.multigrasp {
         let detectors = detectors();
         // The method a request gets by default.
         let default = Detector::Multigrasp(multigrasp::Options::default());
@@ -347,8 +346,10 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
             }
             write(p, lines.as_bytes())?;
         }
-        detection = rows;
-    }
+        rows
+    } else {
+        Vec::new()
+    };
     if let Some(p) = &a.json {
         /// The JSON report: the tables' fields as before, the balanced accuracy and the tables as served beside.
         #[derive(serde::Serialize)]
