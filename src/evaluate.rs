@@ -966,19 +966,75 @@ fn percentile_bounds(v: &mut [f64]) -> [f64; 2] {
     [v[(0.025 * last).round() as usize], v[(0.975 * last).round() as usize]]
 }
 
+/// How [`balanced_accuracy`] measures.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BalancedOptions {
+    /// Poses drawn per scene, half positive ([`DEFAULT_BALANCED_POSES`]).
+    pub poses_per_scene: usize,
+    /// Seed of the draws.
+    pub seed: u64,
+    /// Score the poses on the noise-free depth instead of the sensor's (the IR stays the
+    /// sensor's): the same poses, so the difference is what the sensor costs, and what is
+    /// left is what the parts' shapes cost.
+    pub noise_free_depth: bool,
+    /// Return every drawn pose with its score and class ([`ScenePoses`]).
+    pub keep_poses: bool,
+}
+
+impl BalancedOptions {
+    /// The default draw of `seed` on the sensor depth, keeping no poses.
+    pub fn new(seed: u64) -> Self {
+        Self { poses_per_scene: DEFAULT_BALANCED_POSES, seed, noise_free_depth: false, keep_poses: false }
+    }
+}
+
+/// One pose of the balanced accuracy, as scored and classed.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct JudgedPose {
+    /// The pose, its fields inline (`x`, `y`, `theta`).
+    #[serde(flatten)]
+    pub pose: GraspPose,
+    /// The network's success probability.
+    pub score: f32,
+    /// Positive under SPEC §3 on the noise-free depth within the tolerance.
+    pub positive: bool,
+    /// Drawn within 6 px of a positive (a hard negative when negative).
+    pub hard: bool,
+    /// Its exact robustness (`ExactLabels::robustness`): 0 for a negative.
+    pub robustness: f64,
+    /// A positive with no reading within [`CENTRE_READ_PX`] of its centre on the depth scored.
+    pub unread: bool,
+}
+
+/// One scene's poses of the balanced accuracy, in the order drawn.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ScenePoses {
+    /// The scene's id in the store.
+    pub scene: i64,
+    /// Its folder in the scene tree.
+    pub folder: String,
+    /// Its display name.
+    pub name: String,
+    /// Its poses.
+    pub poses: Vec<JudgedPose>,
+}
+
 /// The classifier's balanced accuracy on poses sampled by exact geometry (SPEC §9), per folder
 /// and over all: on each scene of `scene_ids` with a noise-free depth, `poses_per_scene`
 /// poses from `ExactLabels::balanced_poses` (half positive; half the negatives within 6 px of a
 /// positive), each scored as `/classify` scores it (a patch sized and centred on it, on the
-/// sensor depth and IR). Deterministic per `seed`. `progress(done, total)` follows the scenes.
+/// sensor depth and IR, or the noise-free depth as `opts` says). Deterministic per `seed`.
+/// `progress(done, total)` follows the scenes. With `opts.keep_poses` each scene's poses come
+/// back too, for a closer look at which were missed.
 pub fn balanced_accuracy(
     store: &Store,
     model: &Model,
     scene_ids: &[i64],
-    poses_per_scene: usize,
-    seed: u64,
+    opts: &BalancedOptions,
     mut progress: impl FnMut(usize, usize),
-) -> Result<Vec<Balanced>, EvalError> {
+) -> Result<(Vec<Balanced>, Vec<ScenePoses>), EvalError> {
+    let (poses_per_scene, seed) = (opts.poses_per_scene, opts.seed);
+    let mut kept: Vec<ScenePoses> = Vec::new();
     let mut by_folder: BTreeMap<String, Balanced> = BTreeMap::new();
     let empty = |folder: &str| Balanced {
         folder: folder.to_string(),
@@ -999,16 +1055,31 @@ pub fn balanced_accuracy(
         let mut rng = Rng::new(seed ^ (id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0xBA1A_7CED);
         let half = poses_per_scene / 2;
         let drawn = exact.balanced_poses(half, poses_per_scene - half, &mut rng);
-        let shot = Shot { depth: &images.depth, ir: images.ir.as_ref(), fx: info.fx, gripper: Gripper::default() };
+        let depth = if opts.noise_free_depth { &clean } else { &images.depth };
+        let shot = Shot { depth, ir: images.ir.as_ref(), fx: info.fx, gripper: Gripper::default() };
         let poses: Vec<GraspPose> = drawn.iter().map(|d| d.pose).collect();
         let scores =
             crate::scoring::classify(model, &shot, &poses).map_err(|e| EvalError::Model { scene: id, source: e })?;
         let row = by_folder.entry(info.folder.clone()).or_insert_with(|| empty(&info.folder));
         row.scenes += 1;
-        let unread: Vec<bool> = drawn
-            .iter()
-            .map(|d| d.positive && !images.depth.reads_within(d.pose.x, d.pose.y, CENTRE_READ_PX))
-            .collect();
+        let unread: Vec<bool> =
+            drawn.iter().map(|d| d.positive && !depth.reads_within(d.pose.x, d.pose.y, CENTRE_READ_PX)).collect();
+        if opts.keep_poses {
+            let poses = drawn
+                .iter()
+                .zip(&scores)
+                .zip(&unread)
+                .map(|((d, &score), &unread)| JudgedPose {
+                    pose: d.pose,
+                    score,
+                    positive: d.positive,
+                    hard: d.hard,
+                    robustness: exact.robustness(d.pose.x, d.pose.y, d.pose.theta),
+                    unread,
+                })
+                .collect();
+            kept.push(ScenePoses { scene: id, folder: info.folder.clone(), name: info.name.clone(), poses });
+        }
         let unread_positives = unread.iter().filter(|&&u| u).count() as u64;
         let unread_missed =
             unread.iter().zip(&scores).filter(|&(&u, &p)| u && (p as f64) < BALANCED_THRESHOLDS[0]).count() as u64;
@@ -1061,7 +1132,7 @@ pub fn balanced_accuracy(
         all.interval = Balanced::bootstrap(&rows.iter().flat_map(|r| &r.per_scene).collect::<Vec<_>>());
         rows.push(all);
     }
-    Ok(rows)
+    Ok((rows, kept))
 }
 
 /// The balanced accuracy as a table, one row per folder.

@@ -181,6 +181,17 @@ pub struct EvalArgs {
     /// Also print the balanced accuracy of each scene, worst first.
     #[arg(long)]
     per_scene: bool,
+    /// Also write every pose of the balanced accuracy as JSON lines, a scene a line
+    /// (`{scene, folder, name, poses: [{x, y, theta, score, positive, hard, robustness, unread}]}`),
+    /// to see which were missed and where.
+    #[arg(long)]
+    poses_json: Option<PathBuf>,
+    /// Score the balanced accuracy's poses on the noise-free depth in place of the sensor's (the
+    /// IR stays the sensor's): the same poses, so what changes is what the sensor costs, and what
+    /// is left is what the parts' shapes cost. The thesis's tables and detection read the sensor
+    /// depth, so this needs --no-tables and excludes --multigrasp.
+    #[arg(long, requires = "no_tables", conflicts_with = "multigrasp")]
+    noise_free_depth: bool,
     /// Also write the report as JSON (the tables' counts, and `balanced`: one row per folder).
     #[arg(long)]
     json: Option<PathBuf>,
@@ -267,6 +278,16 @@ fn eval_frame(a: &EvalArgs, frame: &std::path::Path, background: &std::path::Pat
     Ok(())
 }
 
+/// Writes `items` to `path` as JSON lines, one item a line.
+fn write_json_lines<T: serde::Serialize>(path: &std::path::Path, items: &[T]) -> Result<(), CliError> {
+    let mut lines = String::new();
+    for item in items {
+        lines += &serde_json::to_string(item).context("cannot encode the JSON lines")?;
+        lines.push('\n');
+    }
+    write(path, lines.as_bytes())
+}
+
 /// Runs `grasplab eval`.
 pub fn eval(a: EvalArgs) -> Result<(), CliError> {
     if let (Some(frame), Some(background)) = (&a.frame, &a.background_depth) {
@@ -317,12 +338,19 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
     if a.balanced_poses > 0 {
         let started = Instant::now();
         let mut bar = Progress::new("scenes", exact_scenes.len());
-        balanced =
-            evaluate::balanced_accuracy(&store, &model, &exact_scenes, a.balanced_poses, a.split.seed, |d, _| {
-                bar.set(d)
-            })
-            .plain()?;
+        let opts = evaluate::BalancedOptions {
+            poses_per_scene: a.balanced_poses,
+            noise_free_depth: a.noise_free_depth,
+            keep_poses: a.poses_json.is_some(),
+            ..evaluate::BalancedOptions::new(a.split.seed)
+        };
+        let poses;
+        (balanced, poses) =
+            evaluate::balanced_accuracy(&store, &model, &exact_scenes, &opts, |d, _| bar.set(d)).plain()?;
         bar.finish();
+        if let Some(p) = &a.poses_json {
+            write_json_lines(p, &poses)?;
+        }
         if !balanced.is_empty() {
             println!("{}", evaluate::format_balanced(&balanced));
             if a.per_scene {
@@ -339,12 +367,7 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
         let (rows, grasps) = evaluate::detection_quality(&store, &model, &exact_scenes, &detectors, keep).plain()?;
         println!("{}", evaluate::format_detection(&rows));
         if let Some(p) = &a.grasps_json {
-            let mut lines = String::new();
-            for scene in &grasps {
-                lines += &serde_json::to_string(scene).context("cannot encode the grasps")?;
-                lines.push('\n');
-            }
-            write(p, lines.as_bytes())?;
+            write_json_lines(p, &grasps)?;
         }
         rows
     } else {

@@ -245,6 +245,61 @@ fn eval_measures_unlabelled_scenes_by_their_noise_free_depth() {
 }
 
 #[test]
+fn eval_writes_each_pose_it_measures_and_scores_them_on_the_noise_free_depth_when_asked() {
+    // `--poses-json` gives every pose behind the balanced accuracy, judged; `--noise-free-depth`
+    // scores the same poses on the noise-free depth, which tells what the sensor costs.
+    let dir = tempfile::tempdir().unwrap();
+    let p = |p: &Path| p.to_str().unwrap().to_string();
+    let store = store_without_some_labels(dir.path(), 2, 8, 1..=2);
+    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
+    let common = ["eval", "--data", &p(&store), "--models", &p(&models), "--model", "grasp-depth", "--all"];
+    let run = |name: &str, extra: &[&str]| {
+        let (lines, json) = (dir.path().join(format!("{name}.jsonl")), dir.path().join(format!("{name}.json")));
+        let flags = ["--no-tables", "--balanced-poses", "10", "--poses-json", &p(&lines), "--json", &p(&json)];
+        grasplab(&[&common[..], &flags, extra].concat());
+        let scenes: Vec<serde_json::Value> =
+            std::fs::read_to_string(&lines).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+        let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let all = report["balanced"].as_array().unwrap().iter().find(|r| r["folder"] == "all").cloned();
+        (scenes, all.unwrap_or_else(|| report["balanced"][0].clone()))
+    };
+    let (sensor, row) = run("sensor", &[]);
+    let (clean, clean_row) = run("clean", &["--noise-free-depth"]);
+    assert_eq!(sensor.len(), 2, "{sensor:?}");
+    let poses = |scenes: &[serde_json::Value]| -> Vec<serde_json::Value> {
+        scenes.iter().flat_map(|s| s["poses"].as_array().unwrap().clone()).collect()
+    };
+    let (a, b) = (poses(&sensor), poses(&clean));
+    assert_eq!(a.len(), 20);
+    // The lines are what the row counts: its positives, and those scored at 0.5 or more.
+    let counts = &row["counts"][0];
+    let n = |k: &str| counts[k].as_u64().unwrap();
+    let positives: Vec<&serde_json::Value> = a.iter().filter(|q| q["positive"].as_bool().unwrap()).collect();
+    assert_eq!(positives.len() as u64, n("tp") + n("fn_"), "{row}");
+    let tp = positives.iter().filter(|q| q["score"].as_f64().unwrap() >= 0.5).count() as u64;
+    assert_eq!(tp, n("tp"));
+    for q in &a {
+        let r = q["robustness"].as_f64().unwrap();
+        assert!(if q["positive"].as_bool().unwrap() { r > 0.0 && r <= 1.0 } else { r == 0.0 }, "{q}");
+    }
+    // The same poses, drawn by the noise-free depth either way, but scored on another depth.
+    let key =
+        |q: &serde_json::Value| (q["x"].to_string(), q["y"].to_string(), q["theta"].to_string(), q["positive"].clone());
+    assert_eq!(a.iter().map(key).collect::<Vec<_>>(), b.iter().map(key).collect::<Vec<_>>());
+    assert!(a.iter().zip(&b).any(|(x, y)| x["score"] != y["score"]), "the scores did not change");
+    assert_ne!(row["counts"], clean_row["counts"]);
+    // A positive has a reading at its centre on the noise-free depth.
+    assert!(b.iter().all(|q| !q["unread"].as_bool().unwrap()));
+    // The thesis's tables cut their patches from the sensor depth: the flag needs --no-tables.
+    let refused = Command::new(env!("CARGO_BIN_EXE_grasplab"))
+        .args([&common[..], &["--noise-free-depth"]].concat())
+        .output()
+        .unwrap();
+    assert!(!refused.status.success());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("--no-tables"), "{refused:?}");
+}
+
+#[test]
 fn dataset_exports_unlabelled_scenes_by_exact_geometry_only_when_asked() {
     // Another renderer's scenes come without labels: with --unlabelled their background and
     // centred patches join the export (classed by the noise-free depth), without it they stay out.
