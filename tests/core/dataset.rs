@@ -193,15 +193,25 @@ fn store_without_some_labels(
     store
 }
 
+/// `grasplab eval` of the shipped Depth on every scene of two small synth scenes imported
+/// without labels (`DIR/store`), as its first arguments.
+fn eval_unlabelled(dir: &Path) -> Vec<String> {
+    let store = store_without_some_labels(dir, 2, 8, 1..=2);
+    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
+    let p = |p: &Path| p.to_str().unwrap().to_string();
+    ["eval", "--data", &p(&store), "--models", &p(&models), "--model", "grasp-depth", "--all"]
+        .map(String::from)
+        .to_vec()
+}
+
 #[test]
 fn eval_measures_unlabelled_scenes_by_their_noise_free_depth() {
     // Another renderer's scenes may come without labels: the exact-geometry measures need only the
     // noise-free depth, the thesis's tables need labels.
     let dir = tempfile::tempdir().unwrap();
     let p = |p: &Path| p.to_str().unwrap().to_string();
-    let store = store_without_some_labels(dir.path(), 2, 8, 1..=2);
-    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
-    let common = ["eval", "--data", &p(&store), "--models", &p(&models), "--model", "grasp-depth", "--all"];
+    let common = eval_unlabelled(dir.path());
+    let common: Vec<&str> = common.iter().map(String::as_str).collect();
     let out = grasplab(&[&common[..], &["--no-tables", "--balanced-poses", "10"]].concat());
     assert!(out.contains("| all | 2 | 20 |"), "{out}");
     // Detection: the default method's grasps, each judged, are what its row counts.
@@ -250,9 +260,8 @@ fn eval_writes_each_pose_it_measures_and_scores_them_on_the_noise_free_depth_whe
     // scores the same poses on the noise-free depth, which tells what the sensor costs.
     let dir = tempfile::tempdir().unwrap();
     let p = |p: &Path| p.to_str().unwrap().to_string();
-    let store = store_without_some_labels(dir.path(), 2, 8, 1..=2);
-    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
-    let common = ["eval", "--data", &p(&store), "--models", &p(&models), "--model", "grasp-depth", "--all"];
+    let common = eval_unlabelled(dir.path());
+    let common: Vec<&str> = common.iter().map(String::as_str).collect();
     let run = |name: &str, extra: &[&str]| {
         let (lines, json) = (dir.path().join(format!("{name}.jsonl")), dir.path().join(format!("{name}.json")));
         let flags = ["--no-tables", "--balanced-poses", "10", "--poses-json", &p(&lines), "--json", &p(&json)];
