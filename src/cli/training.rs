@@ -352,6 +352,11 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
             write_json_lines(p, &poses)?;
         }
         if !balanced.is_empty() {
+            if a.noise_free_depth {
+                println!(
+                    "(scored on each scene's noise-free depth in place of its sensor depth; the IR is the sensor's)"
+                );
+            }
             println!("{}", evaluate::format_balanced(&balanced));
             if a.per_scene {
                 println!("{}", evaluate::format_balanced_scenes(&balanced));
@@ -380,6 +385,8 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
             #[serde(flatten)]
             report: &'a evaluate::Report,
             balanced: &'a [evaluate::Balanced],
+            /// Whether `balanced` was scored on the noise-free depth (`--noise-free-depth`).
+            noise_free_depth: bool,
             served: &'a evaluate::Report,
             /// The row at 0.9 as scene-bootstrap intervals, in the thesis's protocol and as served.
             interval_09: Option<evaluate::Interval>,
@@ -390,6 +397,7 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
         let json = Json {
             report: &tables.thesis,
             balanced: &balanced,
+            noise_free_depth: a.noise_free_depth,
             served: &tables.served,
             interval_09,
             served_interval_09,

@@ -269,6 +269,7 @@ fn eval_writes_each_pose_it_measures_and_scores_them_on_the_noise_free_depth_whe
         let scenes: Vec<serde_json::Value> =
             std::fs::read_to_string(&lines).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
         let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        assert_eq!(report["noise_free_depth"], extra.contains(&"--noise-free-depth"), "the report says which depth");
         let all = report["balanced"].as_array().unwrap().iter().find(|r| r["folder"] == "all").cloned();
         (scenes, all.unwrap_or_else(|| report["balanced"][0].clone()))
     };
