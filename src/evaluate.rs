@@ -10,7 +10,7 @@ use rayon::prelude::*;
 
 use crate::classifier::{ClassifierError, Model, PatchPose};
 use crate::dataset::{self, Options, Sample};
-use crate::exact::{ExactError, ExactLabels, Tolerance};
+use crate::exact::{Drawn, ExactError, ExactLabels, Tolerance};
 use crate::geometry::{GraspPose, angle_diff};
 use crate::gripper::Gripper;
 use crate::ground_truth::{self, GRASPABLE_WITHIN_DEG, GRASPABLE_WITHIN_PX};
@@ -991,15 +991,11 @@ impl BalancedOptions {
 /// One pose of the balanced accuracy, as scored and classed.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct JudgedPose {
-    /// The pose, its fields inline (`x`, `y`, `theta`).
+    /// The pose as drawn, its fields inline (`x`, `y`, `theta`, `positive`, `hard`).
     #[serde(flatten)]
-    pub pose: GraspPose,
+    pub drawn: Drawn,
     /// The network's success probability.
     pub score: f32,
-    /// Positive under SPEC §3 on the noise-free depth within the tolerance.
-    pub positive: bool,
-    /// Drawn within 6 px of a positive (a hard negative when negative).
-    pub hard: bool,
     /// Its exact robustness (`ExactLabels::robustness`): 0 for a negative.
     pub robustness: f64,
     /// A positive with no reading within [`CENTRE_READ_PX`] of its centre on the depth scored.
@@ -1069,12 +1065,10 @@ pub fn balanced_accuracy(
                 .iter()
                 .zip(&scores)
                 .zip(&unread)
-                .map(|((d, &score), &unread)| JudgedPose {
-                    pose: d.pose,
+                .map(|((&drawn, &score), &unread)| JudgedPose {
+                    drawn,
                     score,
-                    positive: d.positive,
-                    hard: d.hard,
-                    robustness: exact.robustness(d.pose.x, d.pose.y, d.pose.theta),
+                    robustness: exact.robustness(drawn.pose.x, drawn.pose.y, drawn.pose.theta),
                     unread,
                 })
                 .collect();

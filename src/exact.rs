@@ -73,9 +73,10 @@ pub struct ExactLabels {
 }
 
 /// A pose drawn from exact geometry, with its class and how it was drawn.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Drawn {
-    /// The pose in image pixels.
+    /// The pose in image pixels, its fields inline (`x`, `y`, `theta`).
+    #[serde(flatten)]
     pub pose: GraspPose,
     /// Positive under [`ExactLabels::positive`].
     pub positive: bool,
