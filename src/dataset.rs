@@ -14,7 +14,11 @@
 //! - `pose_robustness.npy` float32 `[M]`: under the exact rule, the share of the SPEC §3 poses
 //!   within the tolerance of the pose that are positive ([`ExactLabels::robustness`]: 0 for a
 //!   negative pose, 1 where every small position and angle error still grasps); under the
-//!   label rule the pose's class.
+//!   label rule the pose's class;
+//! - `patches_noise_free.npy` uint8 `[P, 224, 224]`, with `noise_free_pairs` only: each patch's
+//!   depth channel cut again, with the same crop and normalisation, from the scene's noise-free
+//!   depth (a scene without one repeats its sensor depth channel), for training that compares
+//!   what the network makes of the sensor's depth with what it makes of the true surface.
 //!
 //! **Label rules** ([`LabelRule`]). On a scene with a noise-free depth (synthetic), the default
 //! [`LabelRule::Exact`] classes *every* pose by exact geometry (`exact`, SPEC §3): positive iff a
@@ -123,6 +127,9 @@ pub struct Options {
     /// Also export scenes without labels that have a noise-free depth (another renderer's
     /// scenes), [`LabelRule::Exact`] only: their background, centred and proposed patches.
     pub unlabelled: bool,
+    /// Also write `patches_noise_free.npy` (module docs): every patch's depth channel cut from
+    /// the noise-free depth as well.
+    pub noise_free_pairs: bool,
 }
 
 /// Background patches per scene with a noise-free depth unless told otherwise.
@@ -236,6 +243,7 @@ impl Default for Options {
             selection: Selection::default(),
             depth_norm: DepthNorm::Relative,
             unlabelled: false,
+            noise_free_pairs: false,
         }
     }
 }
@@ -319,6 +327,9 @@ pub struct Sample {
     /// Each pose's exact robustness ([`ExactLabels::robustness`]) once the export has classed
     /// it by exact geometry; empty until then (a label-rule pose's is its class).
     pub robustness: Vec<f32>,
+    /// The depth channel cut from the noise-free depth with the same crop (`INPUT_SIZE`²), with
+    /// [`Options::noise_free_pairs`] only; empty otherwise.
+    pub noise_free: Vec<u8>,
 }
 
 /// The training samples of one label (SPEC §5): random patches sized from the depth at the
@@ -363,6 +374,7 @@ pub fn label_samples(
                 poses,
                 kinds,
                 robustness: Vec::new(),
+                noise_free: Vec::new(),
             }
         })
         .collect()
@@ -379,6 +391,12 @@ fn patch_pixels(images: &SceneImages, crop: &patch::Crop, norm: DepthNorm) -> Ve
         pixels.extend(c.iter().map(|v| v.round().clamp(0.0, 255.0) as u8));
     }
     pixels
+}
+
+/// The depth channel of a patch cut at `crop` from `depth` as [`patch_pixels`] cuts it.
+fn depth_pixels(depth: &DepthImage, crop: &patch::Crop, norm: DepthNorm) -> Vec<u8> {
+    let channels = patch::extract_as(depth, None, crop, norm);
+    channels.last().map(|c| c.iter().map(|v| v.round().clamp(0.0, 255.0) as u8).collect()).unwrap_or_default()
 }
 
 /// The class of a background pose in image coordinates (module docs): a label's class
@@ -498,6 +516,7 @@ fn centred_patch(
         poses: Vec::with_capacity(1 + CENTRED_AT_CENTRE + CENTRED_NEAR),
         kinds: Vec::with_capacity(1 + CENTRED_AT_CENTRE + CENTRED_NEAR),
         robustness: Vec::new(),
+        noise_free: Vec::new(),
     };
     let mut push = |q: GraspPose, kind: PoseKind| {
         let (u, v) = crop.to_patch(q.x, q.y);
@@ -601,6 +620,7 @@ fn background_patches(
             poses,
             kinds,
             robustness: Vec::new(),
+            noise_free: Vec::new(),
         });
     }
     out
@@ -670,6 +690,8 @@ pub fn set_robustness(s: &mut Sample, exact: &ExactLabels) {
 struct SplitWriter {
     dir: PathBuf,
     patches: BufWriter<File>,
+    /// `patches_noise_free.npy`, when the export pairs its patches.
+    noise_free: Option<BufWriter<File>>,
     patch_count: usize,
     scene: Vec<i64>,
     class: Vec<u8>,
@@ -680,6 +702,9 @@ struct SplitWriter {
     pose_kind: Vec<u8>,
     pose_robustness: Vec<f32>,
 }
+
+/// The paired noise-free depth channels' file (module docs).
+pub const NOISE_FREE_FILE: &str = "patches_noise_free.npy";
 
 /// Bytes reserved for the header of `patches.npy`, rewritten once the count is known.
 const HEADER_LEN: usize = 128;
@@ -702,14 +727,23 @@ fn npy_header(descr: &str, shape: &[usize]) -> Vec<u8> {
 }
 
 impl SplitWriter {
-    fn create(dir: PathBuf) -> Result<Self, DatasetError> {
+    fn create(dir: PathBuf, noise_free_pairs: bool) -> Result<Self, DatasetError> {
         std::fs::create_dir_all(&dir).map_err(io(&dir))?;
         let path = dir.join("patches.npy");
         let mut patches = BufWriter::new(File::create(&path).map_err(io(&path))?);
         patches.write_all(&npy_header("|u1", &[0, 2, INPUT_SIZE, INPUT_SIZE])).map_err(io(&path))?;
+        let noise_free = if noise_free_pairs {
+            let path = dir.join(NOISE_FREE_FILE);
+            let mut f = BufWriter::new(File::create(&path).map_err(io(&path))?);
+            f.write_all(&npy_header("|u1", &[0, INPUT_SIZE, INPUT_SIZE])).map_err(io(&path))?;
+            Some(f)
+        } else {
+            None
+        };
         Ok(Self {
             dir,
             patches,
+            noise_free,
             patch_count: 0,
             scene: Vec::new(),
             class: Vec::new(),
@@ -725,6 +759,16 @@ impl SplitWriter {
     fn push(&mut self, s: &Sample) -> Result<(), DatasetError> {
         let path = self.dir.join("patches.npy");
         self.patches.write_all(&s.pixels).map_err(io(&path))?;
+        if let Some(f) = &mut self.noise_free {
+            let path = self.dir.join(NOISE_FREE_FILE);
+            if s.noise_free.len() != INPUT_SIZE * INPUT_SIZE {
+                return Err(DatasetError::Io {
+                    path,
+                    source: std::io::Error::other("a patch without its noise-free depth channel"),
+                });
+            }
+            f.write_all(&s.noise_free).map_err(io(&path))?;
+        }
         let row = self.patch_count as i64;
         self.patch_count += 1;
         self.scene.push(s.scene);
@@ -750,6 +794,12 @@ impl SplitWriter {
         let mut f = self.patches.into_inner().map_err(|e| io(&path)(e.into_error()))?;
         f.seek(SeekFrom::Start(0)).map_err(io(&path))?;
         f.write_all(&npy_header("|u1", &[self.patch_count, 2, INPUT_SIZE, INPUT_SIZE])).map_err(io(&path))?;
+        if let Some(nf) = self.noise_free.take() {
+            let path = self.dir.join(NOISE_FREE_FILE);
+            let mut f = nf.into_inner().map_err(|e| io(&path)(e.into_error()))?;
+            f.seek(SeekFrom::Start(0)).map_err(io(&path))?;
+            f.write_all(&npy_header("|u1", &[self.patch_count, INPUT_SIZE, INPUT_SIZE])).map_err(io(&path))?;
+        }
         let write = |name: &str, descr: &str, shape: &[usize], data: Vec<u8>| {
             let p = self.dir.join(name);
             std::fs::write(&p, imaging::npy_bytes(descr, shape, &data)).map_err(io(&p))
@@ -852,7 +902,15 @@ fn scene_samples(
     let mut samples: Vec<Sample> =
         labels.iter().flat_map(|(_, l)| label_samples(&images, scene.fx, scene.id, l, opts, &mut rng)).collect();
     let labels: Vec<Label> = labels.into_iter().map(|(_, l)| l).collect();
-    let Some(clean) = store.clean_depth(scene)? else { return Ok(samples) };
+    let Some(clean) = store.clean_depth(scene)? else {
+        // No true surface to pair with: the sensor's depth channel stands in for it.
+        if opts.noise_free_pairs {
+            for s in &mut samples {
+                s.noise_free = s.pixels[INPUT_SIZE * INPUT_SIZE..].to_vec();
+            }
+        }
+        return Ok(samples);
+    };
     // Their own streams, so the label patches stay those of an export without them.
     let mut bg_rng = Rng::new(rng.next_u64() ^ 0xB4C6_0000);
     let mut exact_rng = Rng::new(opts.seed ^ (scene.id as u64).wrapping_mul(0xD1B5_4A32_D192_ED03) ^ 0xE8AC);
@@ -892,6 +950,11 @@ fn scene_samples(
             }
         }
     }
+    if opts.noise_free_pairs {
+        for s in &mut samples {
+            s.noise_free = depth_pixels(&clean, &s.crop, opts.depth_norm);
+        }
+    }
     Ok(samples)
 }
 
@@ -904,8 +967,8 @@ pub fn export(
     mut progress: impl FnMut(usize, usize),
 ) -> Result<Summary, DatasetError> {
     let SelectedSplit { scenes, train: train_ids, val: val_ids } = export_split(store, opts)?;
-    let mut train = SplitWriter::create(out.join("train"))?;
-    let mut val = SplitWriter::create(out.join("val"))?;
+    let mut train = SplitWriter::create(out.join("train"), opts.noise_free_pairs)?;
+    let mut val = SplitWriter::create(out.join("val"), opts.noise_free_pairs)?;
     let total = scenes.len();
     // A few scenes at a time in parallel, written in scene order so the output is deterministic.
     for (done, chunk) in scenes.chunks(4).enumerate() {
@@ -961,6 +1024,7 @@ pub fn export(
         "background_rule": background_rule,
         "selection": opts.selection,
         "unlabelled_scenes": opts.unlabelled,
+        "noise_free_pairs": if opts.noise_free_pairs { json!("patches_noise_free.npy [P, 224, 224]: each patch's depth channel cut with the same crop and normalisation from the noise-free depth (the sensor's depth channel where a scene has none)") } else { json!(null) },
         "patches_per_label": {"positive": opts.per_positive, "negative": opts.per_negative},
         "gripper": opts.gripper,
         "seed": opts.seed,

@@ -98,6 +98,10 @@ pub struct DatasetArgs {
     /// classed by exact geometry (exact rule only).
     #[arg(long)]
     unlabelled: bool,
+    /// Also write each patch's depth channel cut from the noise-free depth
+    /// (`patches_noise_free.npy`), for training that pairs the sensor's depth with the truth.
+    #[arg(long)]
+    noise_free_pairs: bool,
     #[command(flatten)]
     selection: SelectionArgs,
     /// How the patches' depth is normalised: `relative-40mm` (default: metric, relative to the
@@ -126,6 +130,7 @@ impl TryFrom<&DatasetArgs> for Options {
             selection: Selection::from(&a.selection),
             depth_norm: DepthNorm::from_name(&a.depth_norm).unwrap_or_default(),
             unlabelled: a.unlabelled,
+            noise_free_pairs: a.noise_free_pairs,
             ..Default::default()
         })
     }

@@ -366,3 +366,66 @@ fn dataset_exports_unlabelled_scenes_by_exact_geometry_only_when_asked() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("exact label rule"), "{out:?}");
 }
+
+#[test]
+fn dataset_pairs_each_patch_with_its_depth_channel_cut_from_the_noise_free_depth_when_asked() {
+    // The pairs are the same patches' depth cut again from the true surface: the sensor's patches
+    // stay as an export without the flag writes them, and the paired channel reads wherever the
+    // sensor's does, and where it lost readings besides.
+    let dir = tempfile::tempdir().unwrap();
+    let p = |p: &Path| p.to_str().unwrap().to_string();
+    let store = store_without_some_labels(dir.path(), 3, 11, 3..=3);
+    let export = |name: &str, extra: &[&str]| {
+        let out = dir.path().join(name);
+        let args = ["dataset", "--data", &p(&store), "--out", &p(&out), "--background", "3", "--centred", "4"];
+        grasplab(&[&args[..], &["--unlabelled", "--val-fraction", "0.34"], extra].concat());
+        out
+    };
+    let plain = export("plain", &[]);
+    let paired = export("paired", &["--noise-free-pairs"]);
+    assert!(index(&plain)["noise_free_pairs"].is_null());
+    assert!(index(&paired)["noise_free_pairs"].as_str().unwrap().contains("noise-free depth"));
+    let side = 224 * 224;
+    let (mut lost, mut both, mut close) = (0usize, 0usize, 0usize);
+    // The same counts with each patch's sensor depth set against the next patch's pair.
+    let (mut both_other, mut close_other) = (0usize, 0usize);
+    for split in ["train", "val"] {
+        assert!(!plain.join(split).join("patches_noise_free.npy").exists());
+        let patches = npy_body(&paired.join(split).join("patches.npy"));
+        assert_eq!(patches, npy_body(&plain.join(split).join("patches.npy")), "{split}: the same patches");
+        let file = std::fs::read(paired.join(split).join("patches_noise_free.npy")).unwrap();
+        let n = patches.len() / (2 * side);
+        assert!(n > 0);
+        assert!(String::from_utf8_lossy(&file[..128]).contains(&format!("({n}, 224, 224)")), "{split}");
+        let noise_free = npy_body(&paired.join(split).join("patches_noise_free.npy"));
+        assert_eq!(noise_free.len(), n * side);
+        for i in 0..n {
+            let sensor = &patches[(2 * i + 1) * side..(2 * i + 2) * side];
+            let truth = &noise_free[i * side..(i + 1) * side];
+            let other = &noise_free[((i + 1) % n) * side..((i + 1) % n + 1) * side];
+            for (&s, &t) in sensor.iter().zip(other) {
+                if s > 0 && t > 0 {
+                    both_other += 1;
+                    close_other += usize::from(s.abs_diff(t) <= 6);
+                }
+            }
+            for (&s, &t) in sensor.iter().zip(truth) {
+                match (s, t) {
+                    (0, 0) => {}
+                    (0, _) => lost += 1,
+                    (_, 0) => panic!("{split} patch {i}: the noise-free depth lacks a reading the sensor has"),
+                    (s, t) => {
+                        both += 1;
+                        close += usize::from(s.abs_diff(t) <= 6);
+                    }
+                }
+            }
+        }
+    }
+    assert!(lost > 0, "the sensor lost readings that the noise-free depth keeps");
+    // The sensor's noise (a few mm at these heights) and its edges keep the pairs from equal, but
+    // most read pixels lie within 6 levels (2 mm) of their pair, and far fewer of another patch's.
+    assert!(close * 2 > both, "{close} of {both} read pixels within 6 levels (2 mm)");
+    let (share, other_share) = (close as f64 / both as f64, close_other as f64 / both_other.max(1) as f64);
+    assert!(share > 2.0 * other_share, "{share:.3} within 6 levels of the pair, {other_share:.3} of another patch's");
+}

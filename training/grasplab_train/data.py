@@ -13,6 +13,8 @@ HARD = 3
 CENTRED = 3
 # pose_kind of a proposed patch's pose: positive under SPEC §3 on the sensor depth (src/dataset.rs, PoseKind::Proposed).
 PROPOSED = 5
+# Each patch's depth channel cut from the noise-free depth (src/dataset.rs, NOISE_FREE_FILE).
+NOISE_FREE = "patches_noise_free.npy"
 
 
 def _roots(root) -> list[Path]:
@@ -48,10 +50,22 @@ class Split:
     have it, without a second copy of its patches. `positive` and `negative` stay each pose once (what
     `more_poses` and the counts read); the weighted pools are the `draw_*` ones."""
 
-    def __init__(self, root: Path | list[Path], name: str, channels: str, weights: list[int] | None = None):
+    def __init__(self, root: Path | list[Path], name: str, channels: str, weights: list[int] | None = None,
+                 noise_free: bool = False):
         dirs = [r / name for r in _roots(root)]
         check_weights(weights, len(dirs))
         self.patches = torch.from_numpy(_patches(dirs, CHANNELS[channels]))
+        # Each patch's depth channel cut from the noise-free depth (grasplab dataset --noise-free-pairs), read
+        # through memory maps when asked for: `noise_free_depth` gathers a batch's.
+        self.noise_free_maps = None
+        if noise_free:
+            missing = [d for d in dirs if not (d / NOISE_FREE).exists()]
+            if missing:
+                raise ValueError(f"{missing[0]} has no {NOISE_FREE}: export it with grasplab dataset --noise-free-pairs")
+            self.noise_free_maps = [np.load(d / NOISE_FREE, mmap_mode="r") for d in dirs]
+            self.noise_free_start = np.cumsum([0] + [len(m) for m in self.noise_free_maps])
+            if self.noise_free_start[-1] != len(self.patches):
+                raise ValueError(f"{NOISE_FREE} holds {self.noise_free_start[-1]} patches, patches.npy {len(self.patches)}")
         poses, pose_patch, success, robustness, kind, patch_class = [], [], [], [], [], []
         for d in dirs:
             own_success = np.load(d / "pose_success.npy")
@@ -125,6 +139,19 @@ class Split:
         n_neg = max(1, len(self.negative))
         return (f"{len(self.patches)} patches, {len(self)} poses: {len(self.positive)} positive, {len(self.negative)} negative "
                 f"({len(self.hard) / n_neg:.0%} of them hard negatives); {len(self.centred_first)} centred patches")
+
+    def noise_free_depth(self, patch: torch.Tensor) -> torch.Tensor:
+        """The noise-free depth channels [B, 1, 224, 224] (uint8) of patch indices [B] (needs `noise_free`)."""
+        rows = patch.numpy()
+        out = np.empty((len(rows),) + self.noise_free_maps[0].shape[1:], dtype=np.uint8)
+        export = np.searchsorted(self.noise_free_start, rows, side="right") - 1
+        for k, m in enumerate(self.noise_free_maps):
+            sel = np.nonzero(export == k)[0]
+            if len(sel):
+                local = rows[sel] - self.noise_free_start[k]
+                order = np.argsort(local)  # sorted reads of the memory map
+                out[sel[order]] = m[local[order]]
+        return torch.from_numpy(out).unsqueeze(1)
 
     def gather(self, idx: torch.Tensor):
         """Patches (float, [0, 255]), poses and targets of pose indices."""

@@ -229,6 +229,10 @@ class GraspNet(nn.Module):
 
         The same function as `forward` on every (patch, pose) pair; batch-norm sees all B*K pairs.
         """
+        return self.forward_with_map(patches, poses)[0]
+
+    def forward_with_map(self, patches: torch.Tensor, poses: torch.Tensor):
+        """`forward_many`'s logits [B, K, 2] and the trunk's last map [B, C5, 14, 14] they were read from."""
         fmap = self.trunk(patches / 255.0)
         f = fmap.flatten(1)
         w = self.fc1.weight
@@ -238,7 +242,7 @@ class GraspNet(nn.Module):
         z = (per_patch.unsqueeze(1) + per_pose).reshape(b * k, -1)
         h = torch.relu(self.bn1(z))
         h = self.drop(torch.relu(self.bn2(self.fc2(h))))
-        return self.fc3(h).reshape(b, k, 2)
+        return self.fc3(h).reshape(b, k, 2), fmap
 
 
 def _bn_affine(bn: nn.BatchNorm1d):

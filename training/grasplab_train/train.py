@@ -74,10 +74,19 @@ def draw_batch(split: Split, size: int, gen: torch.Generator, extra_poses: int, 
     """One training batch: `size` poses by the thesis's coin-flip sampler, `extra_poses` further coin-flip poses
     of each one's patch, and a random k x pi/2 rotation of each patch with its poses. Returns the pose indices
     [B, 1 + K], the patches [B, C, 224, 224] and the rotated poses [B, 1 + K, 3]."""
+    return draw_paired_batch(split, size, gen, extra_poses, hard_share, centred_share, proposed_share, False)[:3]
+
+
+def draw_paired_batch(split: Split, size: int, gen: torch.Generator, extra_poses: int, hard_share: float | None,
+                      centred_share: float, proposed_share: float, paired: bool):
+    """`draw_batch`'s batch and, when `paired` (a split read with `noise_free`), each patch's noise-free depth
+    channel [B, 1, 224, 224] turned with it (else None): the same draws either way."""
     idx = balanced_batch(split, size, gen, hard_share, centred_share, proposed_share)
     extra = split.more_poses(split.pose_patch[idx], extra_poses, gen)
     all_idx = torch.cat([idx.unsqueeze(1), extra], dim=1)
     patches = split.patches[split.pose_patch[idx]].float()
+    if paired:
+        patches = torch.cat([patches, split.noise_free_depth(split.pose_patch[idx]).float()], dim=1)
     poses = split.poses[all_idx]
     kk = poses.shape[1]
     k = torch.randint(4, (len(idx),), generator=gen)
@@ -87,7 +96,25 @@ def draw_batch(split: Split, size: int, gen: torch.Generator, extra_poses: int, 
             rp, rq = rotate(patches[sel], poses[sel].reshape(-1, 3), r)
             patches[sel] = rp
             poses[sel] = rq.reshape(len(sel), kk, 3)
-    return all_idx, patches, poses
+    if paired:
+        return all_idx, patches[:, :-1].contiguous(), poses, patches[:, -1:].contiguous()
+    return all_idx, patches, poses, None
+
+
+def noise_free_terms(net: GraspNet, teacher: GraspNet, patches: torch.Tensor, noise_free: torch.Tensor,
+                     poses: torch.Tensor):
+    """The student's logits [B, K, 2] on the sensor's patches, and the two consistency terms against a frozen
+    `teacher` shown the same patches with the noise-free depth in place of the sensor's (the IR unchanged):
+    the trunk maps' squared difference relative to the teacher map's mean square, and the cross-entropy of the
+    student's pose probabilities against the teacher's."""
+    logits, fmap = net.forward_with_map(patches, poses)
+    with torch.no_grad():
+        clean = torch.cat([patches[:, :-1], noise_free], dim=1)
+        t_logits, t_map = teacher.forward_with_map(clean, poses)
+        t_prob = torch.softmax(t_logits, dim=-1)
+    features = ((fmap - t_map) ** 2).mean() / (t_map ** 2).mean().clamp(min=1e-8)
+    distill = -(t_prob * torch.log_softmax(logits, dim=-1)).sum(-1).mean()
+    return logits, features, distill
 
 
 def augment_ir(patches: torch.Tensor, gen: torch.Generator, share: float) -> torch.Tensor:
@@ -301,6 +328,15 @@ def main(argv=None):
                     help="share of each batch whose depth spreads one side of its depth steps over the other, as a "
                          "stereo matcher's windows do (augment_edge_spread: a grey dilation or erosion of 4-16 patch "
                          "pixels, re-referenced at the centre); 0: none")
+    ap.add_argument("--teacher", type=Path,
+                    help="a frozen network (NAME.pt) shown each training patch with its noise-free depth "
+                         "(grasplab dataset --noise-free-pairs) for --noise-free-features / --noise-free-distill")
+    ap.add_argument("--noise-free-features", type=float, default=0.0,
+                    help="weight of the trunk maps' difference between the network on the sensor's patch and "
+                         "--teacher on the noise-free one, relative to the teacher map's mean square; 0: none")
+    ap.add_argument("--noise-free-distill", type=float, default=0.0,
+                    help="weight of the cross-entropy of the network's pose probabilities on the sensor's patch "
+                         "against --teacher's on the noise-free one; 0: none")
     ap.add_argument("--resume", type=Path,
                     help="continue from NAME.pt; steps count on from its log NAME.log.jsonl, the Adam state comes from "
                          "NAME.opt.pt when there is one (a periodic checkpoint), else restarts")
@@ -323,7 +359,16 @@ def main(argv=None):
     # A Depth run with --dark-dropout reads the IR of its training patches too, to find the dark surfaces, and
     # hands the network their depth alone.
     ir_for_dropout = args.dark_dropout > 0 and args.channels == "depth"
-    train = Split(args.data, "train", "ir,depth" if ir_for_dropout else args.channels, args.data_weight)
+    paired = args.noise_free_features > 0 or args.noise_free_distill > 0
+    if paired and args.teacher is None:
+        raise SystemExit("--noise-free-features and --noise-free-distill need --teacher")
+    if paired and (ir_for_dropout or args.dark_dropout > 0 or args.edge_spread > 0):
+        raise SystemExit("--noise-free-features and --noise-free-distill do not combine with the depth augmentations")
+    try:
+        train = Split(args.data, "train", "ir,depth" if ir_for_dropout else args.channels, args.data_weight,
+                      noise_free=paired)
+    except ValueError as e:
+        raise SystemExit(f"--data: {e}") from e
     val = Split(args.val_data or args.data, "val", args.channels)
     print(f"train: {train.summary()}\nval: {val.summary()}", flush=True)
     channels = val.patches.shape[1]
@@ -350,6 +395,14 @@ def main(argv=None):
         history_before = [json.loads(line) for line in old_log.read_text().splitlines() if line.strip()]
         first_step = history_before[-1]["step"] + 1
         seconds_before = history_before[-1]["seconds"]
+    teacher = None
+    if paired:
+        teacher = load_checkpoint(args.teacher).eval()
+        for p in teacher.parameters():
+            p.requires_grad_(False)
+        if teacher.channels != channels:
+            raise SystemExit(f"--teacher {args.teacher} has {teacher.channels} input channel(s); --channels "
+                             f"{args.channels} needs {channels}")
     opt = torch.optim.Adam(net.parameters(), lr=args.lr, betas=(0.9, 0.999), eps=1e-8)
     resumed_adam = False
     # Adam's state belongs to the parameters it was saved with; a network that just gained local features
@@ -378,8 +431,9 @@ def main(argv=None):
         lr = args.lr_min + 0.5 * (args.lr - args.lr_min) * (1 + math.cos(math.pi * (step - 1) / max(1, total_steps)))
         for group in opt.param_groups:
             group["lr"] = lr
-        all_idx, patches, poses = draw_batch(train, args.batch, gen, args.extra_poses, args.hard_share,
-                                             args.centred_share, args.proposed_share)
+        all_idx, patches, poses, noise_free = draw_paired_batch(train, args.batch, gen, args.extra_poses,
+                                                                args.hard_share, args.centred_share,
+                                                                args.proposed_share, paired)
         # Dark surfaces are found in the IR as the sensor imaged it, before augment_ir changes its look.
         if args.dark_dropout > 0:
             eligible = None
@@ -395,11 +449,19 @@ def main(argv=None):
             patches = augment_edge_spread(patches, gen, args.edge_spread, patches.shape[1] - 1)
         target = graded_target(train.success[all_idx], train.robustness[all_idx], args.graded_floor)
         t = target.reshape(-1)
-        loss = loss_fn(net.forward_many(patches, poses).reshape(-1, 2), torch.stack([1 - t, t], dim=1))
+        terms = {}
+        if paired:
+            logits, terms["features"], terms["distill"] = noise_free_terms(net, teacher, patches, noise_free, poses)
+        else:
+            logits = net.forward_many(patches, poses)
+        loss = loss_fn(logits.reshape(-1, 2), torch.stack([1 - t, t], dim=1))
+        if paired:
+            loss = loss + args.noise_free_features * terms["features"] + args.noise_free_distill * terms["distill"]
         opt.zero_grad()
         loss.backward()
         opt.step()
         rec = {"step": step, "loss": float(loss.detach()), "lr": lr, "seconds": time.time() - started}
+        rec.update({f"noise_free_{k}": float(v.detach()) for k, v in terms.items()})
         if step % args.val_every == 0 or step == last:
             prob = evaluate(net, val, val_idx)
             rec["val"] = metrics(prob, val_truth, 0.5)
@@ -467,7 +529,10 @@ def main(argv=None):
             "optimiser": f"Adam lr {args.lr} with cosine decay to {args.lr_min}, betas 0.9/0.999, eps 1e-8",
             "loss": f"cross-entropy, positive class weight {args.pos_weight}"
             + (f"; a positive's target {args.graded_floor} + {1 - args.graded_floor:.2g} * min(1, robustness / "
-               f"{GRADED_FULL}), its exact robustness (pose_robustness.npy)" if args.graded_floor > 0 else ""),
+               f"{GRADED_FULL}), its exact robustness (pose_robustness.npy)" if args.graded_floor > 0 else "")
+            + (f"; plus {args.noise_free_features:g} x the trunk maps' squared difference (relative to the teacher's "
+               f"mean square) and {args.noise_free_distill:g} x the cross-entropy against the pose probabilities of "
+               f"a frozen teacher ({args.teacher.name}) shown the noise-free depth of the same patches" if paired else ""),
             "sampler": "coin flip per sample for the class, random rotation by k*pi/2; "
             f"{args.extra_poses} further coin-flip poses of each sampled patch share its trunk run; "
             f"{args.centred_share:.0%} of each batch from the poses of centred patches (where the export has them); "

@@ -14,7 +14,7 @@ from grasplab_bin import run
 from grasplab_train import average, fit, from_onnx, train
 from grasplab_train.average import training_batches
 from grasplab_train.data import PROPOSED, Split, balanced_batch, read_index
-from grasplab_train.model import GraspNet, ServedModel, load_checkpoint, local_features, rotate
+from grasplab_train.model import GraspNet, ServedModel, load_checkpoint, local_features, rotate, save_checkpoint
 
 
 def test_two_steps_export_and_tract_agree(tmp_path):
@@ -420,3 +420,42 @@ def test_proposed_patches_are_exported_and_drawn_at_their_share(tmp_path):
     # Cut as centred patches are, but drawn at their own share: with --centred 0 no pose is a centred one.
     assert len(split.centred_first) == len(split.centred_positive) == len(split.centred_negative) == 0
     assert int(proposed[balanced_batch(split, 40, torch.Generator().manual_seed(0), centred_share=0.5)].sum()) < 20
+
+
+def test_noise_free_pairs_are_turned_with_their_patches_and_a_teacher_on_them_trains_the_network(tmp_path):
+    run("synth", "--out", tmp_path / "scenes", "--scenes", "3", "--seed", "5", "--width", "320", "--height", "240")
+    run("import", tmp_path / "scenes", "--data", tmp_path / "store")
+    run("dataset", "--data", tmp_path / "store", "--out", tmp_path / "ds", "--val-fraction", "0.34",
+        "--noise-free-pairs")
+    split = Split(tmp_path / "ds", "train", "ir,depth", noise_free=True)
+    every = torch.arange(len(split.patches))
+    truth = split.noise_free_depth(every)
+    assert truth.shape == (len(split.patches), 1, 224, 224) and truth.dtype == torch.uint8
+    sensor = split.patches[:, 1:]
+    # The true surface reads wherever the sensor does, and where it lost readings besides.
+    assert not torch.any((sensor > 0) & (truth == 0)) and torch.any((sensor == 0) & (truth > 0))
+    # The same draws with and without the pairs; each pair turned as its patch was.
+    def drawn(paired):
+        return train.draw_paired_batch(split, 24, torch.Generator().manual_seed(3), 4, None, 0.25, 0.0, paired)
+    idx, patches, poses, noise_free = drawn(True)
+    idx0, patches0, poses0, none = drawn(False)
+    assert none is None and torch.equal(idx, idx0) and torch.equal(patches, patches0) and torch.equal(poses, poses0)
+    for i, row in enumerate(split.pose_patch[idx[:, 0]]):
+        turns = [k for k in range(4) if torch.equal(torch.rot90(split.patches[row].float(), k, dims=(1, 2)), patches[i])]
+        assert turns and any(torch.equal(torch.rot90(truth[row].float(), k, dims=(1, 2)), noise_free[i]) for k in turns)
+    # Two steps with a teacher: both consistency terms are logged, and the card says what was added.
+    teacher = tmp_path / "teacher.pt"
+    save_checkpoint(GraspNet(2, local=True), teacher)
+    out = tmp_path / "model" / "paired"
+    common = ["--data", str(tmp_path / "ds"), "--channels", "ir,depth", "--steps", "2", "--batch", "16",
+              "--val-every", "1", "--val-poses", "64", "--local"]
+    train.main(common + ["--out", str(out), "--teacher", str(teacher), "--noise-free-features", "1",
+                         "--noise-free-distill", "0.5"])
+    log = [json.loads(line) for line in out.with_suffix(".log.jsonl").read_text().splitlines()]
+    assert all(r["noise_free_features"] > 0 and r["noise_free_distill"] > 0 for r in log)
+    assert "teacher.pt" in json.loads(out.with_suffix(".json").read_text())["training"]["loss"]
+    with pytest.raises(SystemExit, match="--teacher"):
+        train.main(common + ["--out", str(out), "--noise-free-features", "1"])
+    run("dataset", "--data", tmp_path / "store", "--out", tmp_path / "plain", "--val-fraction", "0.34")
+    with pytest.raises(ValueError, match="--noise-free-pairs"):
+        Split(tmp_path / "plain", "train", "depth", noise_free=True)
