@@ -380,6 +380,12 @@ pub fn label_samples(
         .collect()
 }
 
+/// A normalised channel as the export stores it: rounded to whole levels in 0..=255, so that the
+/// server shows the network exactly what training showed it (SPEC §1).
+fn stored(channel: &[f32]) -> impl Iterator<Item = u8> + '_ {
+    channel.iter().map(|v| v.round().clamp(0.0, 255.0) as u8)
+}
+
 /// The patch's pixels as the export stores them: IR (all 0 without IR) then depth, rounded.
 fn patch_pixels(images: &SceneImages, crop: &patch::Crop, norm: DepthNorm) -> Vec<u8> {
     let channels = patch::extract_as(&images.depth, images.ir.as_ref(), crop, norm);
@@ -388,7 +394,7 @@ fn patch_pixels(images: &SceneImages, crop: &patch::Crop, norm: DepthNorm) -> Ve
         pixels.resize(INPUT_SIZE * INPUT_SIZE, 0);
     }
     for c in &channels {
-        pixels.extend(c.iter().map(|v| v.round().clamp(0.0, 255.0) as u8));
+        pixels.extend(stored(c));
     }
     pixels
 }
@@ -396,7 +402,7 @@ fn patch_pixels(images: &SceneImages, crop: &patch::Crop, norm: DepthNorm) -> Ve
 /// The depth channel of a patch cut at `crop` from `depth` as [`patch_pixels`] cuts it.
 fn depth_pixels(depth: &DepthImage, crop: &patch::Crop, norm: DepthNorm) -> Vec<u8> {
     let channels = patch::extract_as(depth, None, crop, norm);
-    channels.last().map(|c| c.iter().map(|v| v.round().clamp(0.0, 255.0) as u8).collect()).unwrap_or_default()
+    channels.last().map(|c| stored(c).collect()).unwrap_or_default()
 }
 
 /// The class of a background pose in image coordinates (module docs): a label's class
