@@ -362,7 +362,7 @@ def main(argv=None):
     paired = args.noise_free_features > 0 or args.noise_free_distill > 0
     if paired and args.teacher is None:
         raise SystemExit("--noise-free-features and --noise-free-distill need --teacher")
-    if paired and (ir_for_dropout or args.dark_dropout > 0 or args.edge_spread > 0):
+    if paired and (args.dark_dropout > 0 or args.edge_spread > 0):
         raise SystemExit("--noise-free-features and --noise-free-distill do not combine with the depth augmentations")
     try:
         train = Split(args.data, "train", "ir,depth" if ir_for_dropout else args.channels, args.data_weight,
@@ -449,19 +449,19 @@ def main(argv=None):
             patches = augment_edge_spread(patches, gen, args.edge_spread, patches.shape[1] - 1)
         target = graded_target(train.success[all_idx], train.robustness[all_idx], args.graded_floor)
         t = target.reshape(-1)
-        terms = {}
         if paired:
-            logits, terms["features"], terms["distill"] = noise_free_terms(net, teacher, patches, noise_free, poses)
+            logits, features, distill = noise_free_terms(net, teacher, patches, noise_free, poses)
+            terms = {"features": (args.noise_free_features, features), "distill": (args.noise_free_distill, distill)}
         else:
-            logits = net.forward_many(patches, poses)
+            logits, terms = net.forward_many(patches, poses), {}
         loss = loss_fn(logits.reshape(-1, 2), torch.stack([1 - t, t], dim=1))
-        if paired:
-            loss = loss + args.noise_free_features * terms["features"] + args.noise_free_distill * terms["distill"]
+        for weight, term in terms.values():
+            loss = loss + weight * term
         opt.zero_grad()
         loss.backward()
         opt.step()
         rec = {"step": step, "loss": float(loss.detach()), "lr": lr, "seconds": time.time() - started}
-        rec.update({f"noise_free_{k}": float(v.detach()) for k, v in terms.items()})
+        rec.update({f"noise_free_{k}": float(term.detach()) for k, (_, term) in terms.items()})
         if step % args.val_every == 0 or step == last:
             prob = evaluate(net, val, val_idx)
             rec["val"] = metrics(prob, val_truth, 0.5)
