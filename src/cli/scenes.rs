@@ -74,7 +74,7 @@ pub struct SynthArgs {
     #[arg(long, default_value_t = SynthParams::default().height)]
     height: u32,
     /// The world family to render (classic, links, frames, rods, cylinders, rings, fins,
-    /// brackets, mixed, clutter), or `mix` for one drawn per scene from the first nine.
+    /// brackets, mixed, clutter, leaning), or `mix` for one drawn per scene from the first nine.
     #[arg(long, default_value = MIX, value_parser = parse_family)]
     family: FamilyChoice,
     /// How the randomised worlds lose readings besides the stereo shadow: `structured` (coherent

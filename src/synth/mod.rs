@@ -41,6 +41,9 @@
 //! occlusion bands beside raised edges on the side away from the second imager, dropouts on
 //! dark surfaces and steep faces, flying pixels at edges, speckle holes, and an IR image with
 //! or without the projector's dots. A mix (`family: None`) draws the family from the seed.
+//! Two families render only when named, so that the mix's seeds keep their scenes: `clutter`
+//! (irregular parts heaped) and `leaning` (blocks, bars, plates and open boxes tilted as a heap
+//! leaves them, `lean`: every other family's faces are upright or flat).
 //!
 //! # Labels (SPEC §4, §5)
 //! Positives come from the ground-truth processor (SPEC §3) run on `clean_depth` with the
@@ -79,6 +82,7 @@
 mod camera;
 mod geom;
 mod layout;
+mod lean;
 mod matcher;
 mod negatives;
 mod noise;
@@ -594,6 +598,7 @@ mod tests {
         let drawn: std::collections::BTreeSet<_> = (0..200).map(drawn_family).collect();
         assert_eq!(drawn.len(), Family::MIX.len());
         assert!(!drawn.contains(&Family::Clutter), "clutter only when named");
+        assert!(!drawn.contains(&Family::Leaning), "leaning only when named");
         let seed = (0..).find(|&s| drawn_family(s) == Family::Classic).unwrap();
         assert_eq!(render(seed, &p), render(seed, &SynthParams { family: Some(Family::Classic), ..p }));
         for f in Family::ALL {

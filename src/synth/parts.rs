@@ -1,6 +1,7 @@
 //! Part shapes: chain-link frames in their postures and plain blocks, each a set of upright
 //! boxes, and the solids the world families add (cylinders lying on their side, upright
-//! rings and discs), with the ray intersections that render them.
+//! rings and discs, boxes tilted out of the upright), with the ray intersections that render
+//! them.
 
 /// What a [`Cuboid`]'s bounds hold.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -14,6 +15,15 @@ pub(super) enum Shape {
     Ring {
         /// Inner radius in metres.
         inner: f64,
+    },
+    /// A box at any turn: half sizes along its own three axes, the axes as unit vectors in the
+    /// up frame (camera-frame x, y and height above the floor), centred in the bounds (which
+    /// then hold its extent, not its size).
+    Oriented {
+        /// Half sizes along `axes`, metres.
+        half: [f64; 3],
+        /// The box's axes in the up frame.
+        axes: [[f64; 3]; 3],
     },
 }
 
@@ -49,7 +59,42 @@ impl Cuboid {
             Shape::Box => self.hit_box(a, b, z_floor),
             Shape::Cylinder => self.hit_cylinder(a, b, z_floor),
             Shape::Ring { inner } => self.hit_ring(a, b, z_floor, inner),
+            Shape::Oriented { half, axes } => self.hit_oriented(a, b, z_floor, half, axes),
         }
+    }
+
+    /// The ray against the turned box: the intersection of its three slabs. Along an axis `A`
+    /// the ray's offset from the centre, `(a·Z − x, b·Z − y, z_floor − Z − h_centre)·A`, is
+    /// linear in `Z`; the face entered last is the one hit, its normal against the ray.
+    fn hit_oriented(
+        &self,
+        a: f64,
+        b: f64,
+        z_floor: f64,
+        half: [f64; 3],
+        axes: [[f64; 3]; 3],
+    ) -> Option<(f64, [f64; 3])> {
+        let hc = 0.5 * (self.h0 + self.h1);
+        let (mut lo, mut hi, mut normal) = (f64::NEG_INFINITY, f64::INFINITY, [0.0, 0.0, 1.0]);
+        for (h, e) in half.into_iter().zip(axes) {
+            let k = e[0] * a + e[1] * b - e[2];
+            let m = -e[0] * self.x - e[1] * self.y + e[2] * (z_floor - hc);
+            if k.abs() < 1e-12 {
+                if m.abs() > h {
+                    return None;
+                }
+                continue;
+            }
+            let (p, q) = ((-h - m) / k, (h - m) / k);
+            let (l, u) = if p < q { (p, q) } else { (q, p) };
+            if l > lo {
+                lo = l;
+                let sg = -k.signum();
+                normal = e.map(|v| sg * v);
+            }
+            hi = hi.min(u);
+        }
+        (lo <= hi && lo > 0.0).then_some((lo, normal))
     }
 
     /// The ray against the lying cylinder: the slab of its length intersected with the
@@ -228,6 +273,59 @@ mod tests {
         assert!((z - 0.69).abs() < 1e-9 && n[0] < -0.99, "{z} {n:?}");
         // The same ray misses the box on the axis side of the camera.
         assert!(Cuboid { x: -0.12, ..b }.hit(0.1 / 0.69, 0.0, 0.7).is_none());
+    }
+
+    #[test]
+    fn an_oriented_box_hits_as_the_upright_box_when_unturned_and_slopes_when_tilted() {
+        let b = Cuboid {
+            x: 0.01,
+            y: -0.02,
+            c: 0.8,
+            s: 0.6,
+            hl: 0.02,
+            hw: 0.01,
+            h0: 0.0,
+            h1: 0.02,
+            part: 0,
+            shape: Shape::Box,
+        };
+        let axes = [[0.8, 0.6, 0.0], [-0.6, 0.8, 0.0], [0.0, 0.0, 1.0]];
+        let turned = Cuboid { shape: Shape::Oriented { half: [0.02, 0.01, 0.01], axes }, ..b };
+        for i in 0..41 {
+            for j in 0..41 {
+                let (a, bb) = ((i as f64 - 20.0) * 0.0015, (j as f64 - 20.0) * 0.0015);
+                match (b.hit(a, bb, 0.7), turned.hit(a, bb, 0.7)) {
+                    (None, None) => {}
+                    (Some((z, n)), Some((zt, nt))) => {
+                        assert!((z - zt).abs() < 1e-12, "{a} {bb}: {z} {zt}");
+                        assert!(n.iter().zip(nt).all(|(u, v)| (u - v).abs() < 1e-12), "{n:?} {nt:?}");
+                    }
+                    (x, y) => panic!("{a} {bb}: {x:?} against {y:?}"),
+                }
+            }
+        }
+        // Tilted 20° about its width axis, its length axis rising along +x: the top face's height
+        // climbs by tan 20° per unit along x near the centre, and its normal leans back to −x.
+        let p = 20f64.to_radians();
+        let axes = [[p.cos(), 0.0, p.sin()], [0.0, 1.0, 0.0], [-p.sin(), 0.0, p.cos()]];
+        let tilted = Cuboid {
+            x: 0.0,
+            y: 0.0,
+            c: 1.0,
+            s: 0.0,
+            shape: Shape::Oriented { half: [0.02, 0.01, 0.005], axes },
+            h0: 0.02,
+            h1: 0.04,
+            ..b
+        };
+        let top = |x: f64| {
+            let (z, n) = tilted.hit(x / 0.67, 0.0, 0.7).unwrap();
+            assert!(n[0] < -0.3 && n[2] > 0.9, "{n:?}");
+            0.7 - z
+        };
+        let slope = (top(0.005) - top(-0.005)) / 0.01;
+        assert!((slope - p.tan()).abs() < 0.02, "slope {slope}");
+        assert!(tilted.hit(0.03 / 0.67, 0.0, 0.7).is_none());
     }
 
     #[test]

@@ -13,6 +13,7 @@ use super::layout::{
     Layout, Material, Piles, Placement, ToteLook, jitter_rgb, on_floor, painted, place_pieces, sample_family,
     sample_piles, sample_position, settle, steel,
 };
+use super::lean::lean;
 use super::parts::{Cuboid, LinkDims, Posture, Shape, part_boxes};
 use super::stereo::Stereo;
 use super::tote::Bin;
@@ -44,17 +45,24 @@ pub enum Family {
     /// Rendered only when named: the mix keeps the nine families above, so that earlier
     /// seeds render the same scenes.
     Clutter,
+    /// Blocks, bars, plates and open boxes, most of a size to grasp, heaped and leaning on one
+    /// another at up to 45° as a physics engine leaves them (module `lean`): the one family
+    /// with faces neither upright nor flat, besides lying cylinders. Rendered only when named,
+    /// as [`Family::Clutter`] is.
+    Leaning,
 }
 
 impl Family {
-    /// Every family, in a fixed order: the mix's, then [`Family::Clutter`].
-    pub const ALL: [Family; 10] = {
-        let mut all = [Family::Clutter; 10];
+    /// Every family, in a fixed order: the mix's, then [`Family::Clutter`] and
+    /// [`Family::Leaning`].
+    pub const ALL: [Family; 11] = {
+        let mut all = [Family::Clutter; 11];
         let mut i = 0;
         while i < Family::MIX.len() {
             all[i] = Family::MIX[i];
             i += 1;
         }
+        all[10] = Family::Leaning;
         all
     };
 
@@ -84,6 +92,7 @@ impl Family {
             Family::Brackets => "brackets",
             Family::Mixed => "mixed",
             Family::Clutter => "clutter",
+            Family::Leaning => "leaning",
         }
     }
 
@@ -147,6 +156,12 @@ pub(super) fn sample_world(rng: &mut Xoshiro256, p: &SynthParams, family: Family
         let part = materials.len();
         let near = (!cuboids.is_empty() && rng.chance(touching)).then(|| cuboids[rng.int(0, cuboids.len() - 1)]);
         if let Some(boxes) = place(rng, &bin, &piles, &cuboids, &proto, part, cap, near) {
+            // A fifth of a leaning heap's parts lie level, as some do in any heap.
+            let boxes = if family == Family::Leaning && rng.chance(0.8) {
+                lean(rng, &bin, boxes, &cuboids, cap)
+            } else {
+                boxes
+            };
             cuboids.extend(boxes);
         }
         materials.push(material);
@@ -279,6 +294,9 @@ enum Kind {
     FlatL(f64, f64, f64, f64),
     /// A plain block: length, width, height.
     Block(f64, f64, f64),
+    /// A box open at the top: length, width, height, wall thickness, and whether a post
+    /// stands in its middle (a plastic brick lying upside down).
+    Open(f64, f64, f64, f64, bool),
     /// An irregular part: its first `n` pieces joined.
     Compound(Compound),
 }
@@ -352,6 +370,7 @@ impl Proto {
             Kind::Bracket(l, w, t, h) => Kind::Bracket(v(l), v(w), v(t), v(h)),
             Kind::FlatL(a, b, w, t) => Kind::FlatL(v(a), v(b), v(w), v(t)),
             Kind::Block(l, w, h) => Kind::Block(v(l), v(w), v(h)),
+            Kind::Open(l, w, h, t, post) => Kind::Open(v(l), v(w), v(h), v(t), post),
             Kind::Compound(c) => Kind::Compound(c.scaled(v(1.0))),
         };
         Proto { kind }
@@ -395,6 +414,21 @@ impl Proto {
                 [a / 2.0 - w / 2.0, 0.0, a / 2.0, w / 2.0, 0.0, t],
                 [0.0, b / 2.0 - w / 2.0, w / 2.0, b / 2.0 - w / 2.0, 0.0, t],
             ]),
+            Kind::Open(l, w, h, t, post) => {
+                let (x, y) = (l / 2.0 - t / 2.0, w / 2.0 - t / 2.0);
+                let mut v = vec![
+                    [0.0, 0.0, l / 2.0, w / 2.0, 0.0, t],
+                    [0.0, y, l / 2.0, t / 2.0, t, h],
+                    [0.0, -y, l / 2.0, t / 2.0, t, h],
+                    [x, 0.0, t / 2.0, w / 2.0 - t, t, h],
+                    [-x, 0.0, t / 2.0, w / 2.0 - t, t, h],
+                ];
+                if post {
+                    let r = (0.2 * w.min(l)).max(t);
+                    v.push([0.0, 0.0, r, r, t, 0.9 * h]);
+                }
+                boxed(v)
+            }
             Kind::Compound(c) => c.pieces[..c.n].to_vec(),
         }
     }
@@ -450,6 +484,18 @@ fn sample_proto(rng: &mut Xoshiro256, family: Family) -> Proto {
             Kind::Fin(rng.range(0.02, 0.08), rng.range(0.0015, 0.006), rng.range(0.012, 0.05), base)
         }
         Family::Clutter => Kind::Compound(Compound::sample(rng)),
+        // Sizes of wooden tower blocks, dominoes, plastic bricks and plates: most fit between
+        // the plates one way or another.
+        Family::Leaning => match rng.unit() {
+            r if r < 0.35 => Kind::Block(rng.range(0.03, 0.09), rng.range(0.012, 0.03), rng.range(0.008, 0.02)),
+            r if r < 0.55 => Kind::Block(rng.range(0.01, 0.035), rng.range(0.01, 0.035), rng.range(0.008, 0.03)),
+            r if r < 0.7 => Kind::Bar(rng.range(0.04, 0.14), rng.range(0.005, 0.02), rng.range(0.005, 0.02)),
+            r if r < 0.8 => Kind::Block(rng.range(0.03, 0.08), rng.range(0.02, 0.06), rng.range(0.003, 0.008)),
+            _ => {
+                let (l, w) = (rng.range(0.015, 0.06), rng.range(0.015, 0.035));
+                Kind::Open(l, w, rng.range(0.008, 0.025), rng.range(0.0015, 0.004), rng.chance(0.5))
+            }
+        },
         Family::Brackets => {
             let t = rng.range(0.002, 0.008);
             if rng.chance(0.6) {
