@@ -249,20 +249,14 @@ pub(super) fn part_boxes(posture: Posture, d: LinkDims, rest: f64) -> Vec<[f64; 
 mod tests {
     use super::*;
 
+    /// A 4 × 2 × 2 cm box on the floor at the origin, unturned.
+    fn small_box() -> Cuboid {
+        Cuboid { x: 0.0, y: 0.0, c: 1.0, s: 0.0, hl: 0.02, hw: 0.01, h0: 0.0, h1: 0.02, part: 0, shape: Shape::Box }
+    }
+
     #[test]
     fn box_hit_from_above() {
-        let b = Cuboid {
-            x: 0.0,
-            y: 0.0,
-            c: 1.0,
-            s: 0.0,
-            hl: 0.02,
-            hw: 0.01,
-            h0: 0.0,
-            h1: 0.02,
-            part: 0,
-            shape: Shape::Box,
-        };
+        let b = small_box();
         let (z, n) = b.hit(0.0, 0.0, 0.7).unwrap();
         assert!((z - 0.68).abs() < 1e-12 && n[2] == 1.0);
         assert!(b.hit(0.1, 0.0, 0.7).is_none());
@@ -277,18 +271,7 @@ mod tests {
 
     #[test]
     fn an_oriented_box_hits_as_the_upright_box_when_unturned_and_slopes_when_tilted() {
-        let b = Cuboid {
-            x: 0.01,
-            y: -0.02,
-            c: 0.8,
-            s: 0.6,
-            hl: 0.02,
-            hw: 0.01,
-            h0: 0.0,
-            h1: 0.02,
-            part: 0,
-            shape: Shape::Box,
-        };
+        let b = Cuboid { x: 0.01, y: -0.02, c: 0.8, s: 0.6, ..small_box() };
         let axes = [[0.8, 0.6, 0.0], [-0.6, 0.8, 0.0], [0.0, 0.0, 1.0]];
         let turned = Cuboid { shape: Shape::Oriented { half: [0.02, 0.01, 0.01], axes }, ..b };
         for i in 0..41 {
