@@ -106,11 +106,12 @@ pub(super) fn lean(rng: &mut Xoshiro256, bin: &Bin, boxes: Vec<Cuboid>, placed: 
         })
         .collect();
     // Down (or up) until the lowest corner meets what lies under it.
-    let lift = turned
+    let lift = boxes
         .iter()
-        .flat_map(|b| {
-            let Shape::Oriented { half, axes } = b.shape else { unreachable!("turned above") };
-            corners(b, half, axes).map(|p| support(placed, p[0], p[1]) - p[2]).collect::<Vec<_>>()
+        .zip(&turned)
+        .flat_map(|(b, t)| {
+            let half = [b.hl, b.hw, 0.5 * (b.h1 - b.h0)];
+            corners(t, half, axes).map(|p| support(placed, p[0], p[1]) - p[2]).collect::<Vec<_>>()
         })
         .fold(f64::NEG_INFINITY, f64::max);
     for b in &mut turned {
