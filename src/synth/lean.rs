@@ -3,6 +3,7 @@
 //! level (their faces upright or flat); blocks dropped by a physics engine come to rest
 //! leaning on one another, and their sloped faces are what [`super::Family::Leaning`] renders.
 
+use super::geom::dot3;
 use super::layout::on_floor;
 use super::parts::{Cuboid, Shape};
 use super::tote::Bin;
@@ -74,22 +75,18 @@ pub(super) fn lean(rng: &mut Xoshiro256, bin: &Bin, boxes: Vec<Cuboid>, placed: 
     // pitch about the width axis, so that +pitch lifts the +length end.
     let (cp, sp, cr, sr) = (pitch.cos(), pitch.sin(), roll.cos(), roll.sin());
     let rot = [[cp, -sp * sr, -sp * cr], [0.0, cr, -sr], [sp, cp * sr, cp * cr]];
-    let apply = |d: [f64; 3]| {
-        [
-            rot[0][0] * d[0] + rot[0][1] * d[1] + rot[0][2] * d[2],
-            rot[1][0] * d[0] + rot[1][1] * d[1] + rot[1][2] * d[2],
-            rot[2][0] * d[0] + rot[2][1] * d[1] + rot[2][2] * d[2],
-        ]
-    };
+    let apply = |d: [f64; 3]| rot.map(|r| dot3(r, d));
     // A vector of the part's frame in the up frame.
     let up_frame = |v: [f64; 3]| [v[0] * c - v[1] * s, v[0] * s + v[1] * c, v[2]];
     let axes = [0, 1, 2].map(|j| up_frame([rot[0][j], rot[1][j], rot[2][j]]));
 
+    // Each box's half sizes along its own axes, which the turn keeps.
+    let halves: Vec<[f64; 3]> = boxes.iter().map(|b| [b.hl, b.hw, 0.5 * (b.h1 - b.h0)]).collect();
     let mut turned: Vec<Cuboid> = boxes
         .iter()
-        .map(|b| {
+        .zip(&halves)
+        .map(|(b, &half)| {
             let (u, v) = along(b);
-            let half = [b.hl, b.hw, 0.5 * (b.h1 - b.h0)];
             let d = apply([u, v, 0.5 * (b.h0 + b.h1) - mid]);
             let ext = [0, 1, 2].map(|i| (0..3).map(|j| rot[i][j].abs() * half[j]).sum::<f64>());
             let centre = up_frame(d);
@@ -106,13 +103,10 @@ pub(super) fn lean(rng: &mut Xoshiro256, bin: &Bin, boxes: Vec<Cuboid>, placed: 
         })
         .collect();
     // Down (or up) until the lowest corner meets what lies under it.
-    let lift = boxes
+    let lift = turned
         .iter()
-        .zip(&turned)
-        .flat_map(|(b, t)| {
-            let half = [b.hl, b.hw, 0.5 * (b.h1 - b.h0)];
-            corners(t, half, axes).map(|p| support(placed, p[0], p[1]) - p[2]).collect::<Vec<_>>()
-        })
+        .zip(&halves)
+        .flat_map(|(t, &half)| corners(t, half, axes).map(move |p| support(placed, p[0], p[1]) - p[2]))
         .fold(f64::NEG_INFINITY, f64::max);
     for b in &mut turned {
         b.h0 += lift;

@@ -75,25 +75,11 @@ impl Cuboid {
         axes: [[f64; 3]; 3],
     ) -> Option<(f64, [f64; 3])> {
         let hc = 0.5 * (self.h0 + self.h1);
-        let (mut lo, mut hi, mut normal) = (f64::NEG_INFINITY, f64::INFINITY, [0.0, 0.0, 1.0]);
-        for (h, e) in half.into_iter().zip(axes) {
-            let k = e[0] * a + e[1] * b - e[2];
-            let m = -e[0] * self.x - e[1] * self.y + e[2] * (z_floor - hc);
-            if k.abs() < 1e-12 {
-                if m.abs() > h {
-                    return None;
-                }
-                continue;
-            }
-            let (p, q) = ((-h - m) / k, (h - m) / k);
-            let (l, u) = if p < q { (p, q) } else { (q, p) };
-            if l > lo {
-                lo = l;
-                let sg = -k.signum();
-                normal = e.map(|v| sg * v);
-            }
-            hi = hi.min(u);
-        }
+        let slabs = half
+            .into_iter()
+            .zip(axes)
+            .map(|(h, e)| (e[0] * a + e[1] * b - e[2], e[0] * self.x + e[1] * self.y - e[2] * (z_floor - hc), h, e));
+        let (lo, hi, normal) = clip_slabs(f64::NEG_INFINITY, f64::INFINITY, [0.0, 0.0, 1.0], slabs)?;
         (lo <= hi && lo > 0.0).then_some((lo, normal))
     }
 
@@ -169,32 +155,43 @@ impl Cuboid {
 
     /// The ray against the box: the intersection of its height range and its two slabs.
     fn hit_box(&self, a: f64, b: f64, z_floor: f64) -> Option<(f64, [f64; 3])> {
-        let mut lo = z_floor - self.h1;
-        let mut hi = z_floor - self.h0;
-        let mut normal = [0.0, 0.0, 1.0];
         // Along e1: s1(Z) = k·Z − m must lie in [−h, h].
         let slabs = [
-            (a * self.c + b * self.s, self.x * self.c + self.y * self.s, self.hl, [self.c, self.s]),
-            (-a * self.s + b * self.c, -self.x * self.s + self.y * self.c, self.hw, [-self.s, self.c]),
+            (a * self.c + b * self.s, self.x * self.c + self.y * self.s, self.hl, [self.c, self.s, 0.0]),
+            (-a * self.s + b * self.c, -self.x * self.s + self.y * self.c, self.hw, [-self.s, self.c, 0.0]),
         ];
-        for (k, m, h, e) in slabs {
-            if k.abs() < 1e-12 {
-                if m.abs() > h {
-                    return None;
-                }
-                continue;
-            }
-            let (p, q) = ((m - h) / k, (m + h) / k);
-            let (l, u) = if p < q { (p, q) } else { (q, p) };
-            if l > lo {
-                lo = l;
-                let sg = -k.signum();
-                normal = [sg * e[0], sg * e[1], 0.0];
-            }
-            hi = hi.min(u);
-        }
+        let (lo, hi, normal) = clip_slabs(z_floor - self.h1, z_floor - self.h0, [0.0, 0.0, 1.0], slabs)?;
         (lo <= hi).then_some((lo, normal))
     }
+}
+
+/// Narrows the depth interval `lo..hi` of a ray to each slab `(k, m, h, e)`, where the ray's
+/// offset along the slab's axis `e` is `k·Z − m` and must lie in `[−h, h]`, keeping the normal
+/// (`±e`, against the ray) of the face entered last. `None` where the ray runs parallel to a
+/// slab outside it; the caller says whether what is left is a hit.
+fn clip_slabs(
+    mut lo: f64,
+    mut hi: f64,
+    mut normal: [f64; 3],
+    slabs: impl IntoIterator<Item = (f64, f64, f64, [f64; 3])>,
+) -> Option<(f64, f64, [f64; 3])> {
+    for (k, m, h, e) in slabs {
+        if k.abs() < 1e-12 {
+            if m.abs() > h {
+                return None;
+            }
+            continue;
+        }
+        let (p, q) = ((m - h) / k, (m + h) / k);
+        let (l, u) = if p < q { (p, q) } else { (q, p) };
+        if l > lo {
+            lo = l;
+            let sg = -k.signum();
+            normal = e.map(|v| sg * v);
+        }
+        hi = hi.min(u);
+    }
+    Some((lo, hi, normal))
 }
 
 /// A chain link's outer length and width, bar width and plate thickness (metres).
