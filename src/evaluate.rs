@@ -932,6 +932,10 @@ pub struct Balanced {
     /// resamplings of the scenes (a family's figure rests on a few scenes, and one whose only
     /// graspable part the sensor lost moves it by points); `None` under two scenes.
     pub interval: Option<[f64; 2]>,
+    /// The area under the ROC curve of its poses' scores ([`roc_area`]): how well the scores
+    /// separate positives from negatives at any threshold, so a shortfall at 0.5 that a
+    /// threshold elsewhere would mend shows as a high area; `None` without both classes.
+    pub roc_area: Option<f64>,
     /// Each scene's counts at 0.5, in the order measured (scenes that drew poses); empty in the
     /// "all" row, whose scenes are its folders'.
     pub per_scene: Vec<SceneBalanced>,
@@ -1032,6 +1036,7 @@ pub fn balanced_accuracy(
     let (poses_per_scene, seed) = (opts.poses_per_scene, opts.seed);
     let mut kept: Vec<ScenePoses> = Vec::new();
     let mut by_folder: BTreeMap<String, Balanced> = BTreeMap::new();
+    let mut scored: BTreeMap<String, Vec<(f32, bool)>> = BTreeMap::new();
     let empty = |folder: &str| Balanced {
         folder: folder.to_string(),
         scenes: 0,
@@ -1058,6 +1063,7 @@ pub fn balanced_accuracy(
             crate::scoring::classify(model, &shot, &poses).map_err(|e| EvalError::Model { scene: id, source: e })?;
         let row = by_folder.entry(info.folder.clone()).or_insert_with(|| empty(&info.folder));
         row.scenes += 1;
+        scored.entry(info.folder.clone()).or_default().extend(drawn.iter().zip(&scores).map(|(d, &p)| (p, d.positive)));
         let unread: Vec<bool> =
             drawn.iter().map(|d| d.positive && !depth.reads_within(d.pose.x, d.pose.y, CENTRE_READ_PX)).collect();
         if opts.keep_poses {
@@ -1113,6 +1119,7 @@ pub fn balanced_accuracy(
     let mut rows: Vec<Balanced> = by_folder.into_values().collect();
     for r in &mut rows {
         r.interval = Balanced::bootstrap(&r.per_scene.iter().collect::<Vec<_>>());
+        r.roc_area = scored.get(&r.folder).and_then(|v| roc_area(v));
     }
     if rows.len() > 1 {
         let mut all = empty("all");
@@ -1124,6 +1131,7 @@ pub fn balanced_accuracy(
             }
         }
         all.interval = Balanced::bootstrap(&rows.iter().flat_map(|r| &r.per_scene).collect::<Vec<_>>());
+        all.roc_area = roc_area(&scored.into_values().flatten().collect::<Vec<_>>());
         rows.push(all);
     }
     Ok((rows, kept))
@@ -1138,14 +1146,14 @@ pub fn format_balanced(rows: &[Balanced]) -> String {
     );
     let _ = writeln!(
         out,
-        "| folder | scenes | poses | BA@0.5 | recall@0.5 | specificity@0.5 | hard spec.@0.5 | BA@0.9 | recall@0.9 | specificity@0.9 | BA@0.5, 95 % over scenes | positives unread |"
+        "| folder | scenes | poses | BA@0.5 | recall@0.5 | specificity@0.5 | hard spec.@0.5 | BA@0.9 | recall@0.9 | specificity@0.9 | BA@0.5, 95 % over scenes | ROC area | positives unread |"
     );
-    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for r in rows {
         let (a, b) = (&r.counts[0], &r.counts[1]);
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {:.3} |",
+            "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {} | {:.3} |",
             r.folder,
             r.scenes,
             a.tp + a.fn_ + a.tn + a.fp,
@@ -1157,13 +1165,14 @@ pub fn format_balanced(rows: &[Balanced]) -> String {
             b.recall(),
             b.specificity(),
             r.interval.map_or("–".to_string(), |[lo, hi]| format!("{lo:.3}–{hi:.3}")),
+            r.roc_area.map_or("–".to_string(), |a| format!("{a:.4}")),
             r.unread_positives as f64 / (a.tp + a.fn_).max(1) as f64,
         );
     }
     let _ = writeln!(
         out,
-        "(positives unread: the share of positives with no sensor reading within {CENTRE_READ_PX} px of their centre, \
-         on parts the sensor lost)"
+        "(ROC area: the chance that a positive outscores a negative, at any threshold; positives unread: the share \
+         of positives with no sensor reading within {CENTRE_READ_PX} px of their centre, on parts the sensor lost)"
     );
     out
 }

@@ -288,6 +288,24 @@ fn eval_writes_each_pose_it_measures_and_scores_them_on_the_noise_free_depth_whe
     assert_eq!(positives.len() as u64, n("tp") + n("fn_"), "{row}");
     let tp = positives.iter().filter(|q| q["score"].as_f64().unwrap() >= 0.5).count() as u64;
     assert_eq!(tp, n("tp"));
+    // Its ROC area is the chance that a positive of the lines outscores a negative, ties half.
+    let score = |q: &serde_json::Value| q["score"].as_f64().unwrap();
+    let negatives: Vec<&serde_json::Value> = a.iter().filter(|q| !q["positive"].as_bool().unwrap()).collect();
+    let wins: f64 = positives
+        .iter()
+        .flat_map(|p| negatives.iter().map(move |q| (score(p), score(q))))
+        .map(|(p, q)| {
+            if p > q {
+                1.0
+            } else if p == q {
+                0.5
+            } else {
+                0.0
+            }
+        })
+        .sum();
+    let area = wins / (positives.len() * negatives.len()) as f64;
+    assert!((row["roc_area"].as_f64().unwrap() - area).abs() < 1e-9, "{} against {area}", row["roc_area"]);
     for q in &a {
         let r = q["robustness"].as_f64().unwrap();
         assert!(if q["positive"].as_bool().unwrap() { r > 0.0 && r <= 1.0 } else { r == 0.0 }, "{q}");
