@@ -295,6 +295,19 @@ def rotate(patches: torch.Tensor, poses: torch.Tensor, k: int):
     return out, torch.stack([x, y, t], dim=1)
 
 
+def flip_rows(patches: torch.Tensor, poses: torch.Tensor):
+    """Mirrors patches [B, C, H, W] top to bottom and their poses [B, 3] alike: pixel (x, y) to (x, H-1-y), a
+    direction theta to -theta (mod pi).
+
+    Unlike a quarter or half turn this keeps the image's rows as rows and its left as left, so what a stereo
+    sensor does along its baseline (the image's x: shadows on the side away from the second imager, a matcher's
+    windows fattening along the rows) stays on the side and axis it has in a served patch, which is never turned.
+    """
+    x, y, t = poses[:, 0], poses[:, 1], poses[:, 2]
+    last = patches.shape[-2] - 1
+    return torch.flip(patches, dims=(2,)), torch.stack([x, last - y, torch.remainder(-t, math.pi)], dim=1)
+
+
 def save_checkpoint(net: GraspNet, path) -> None:
     """Weights and shape of a network, for reloading in PyTorch."""
     torch.save({"channels": net.channels, "widths": net.widths, "hidden": net.hidden, "local": net.local,

@@ -16,7 +16,8 @@ from torch import nn
 
 from .card import phases
 from .data import Split, balanced_batch, centred_poses, check_weights, read_index
-from .model import DEFAULT_HIDDEN, DEFAULT_WIDTHS, LOCAL_OFFSETS, GraspNet, ServedModel, load_checkpoint, rotate, save_checkpoint
+from .model import (DEFAULT_HIDDEN, DEFAULT_WIDTHS, LOCAL_OFFSETS, GraspNet, ServedModel, flip_rows, load_checkpoint,
+                    rotate, save_checkpoint)
 
 
 # Robustness at which a graded positive's target reaches 1 (--graded-floor).
@@ -69,16 +70,21 @@ def evaluate(net: GraspNet, split: Split, idx: torch.Tensor, batch: int = 500) -
     return np.concatenate(out) if out else np.zeros(0)
 
 
+VIEWS = ("turns", "rows")  # train --views: every quarter turn (the thesis's), or only a top-to-bottom mirror
+
+
 def draw_batch(split: Split, size: int, gen: torch.Generator, extra_poses: int, hard_share: float | None = None,
-               centred_share: float = 0.0, proposed_share: float = 0.0):
+               centred_share: float = 0.0, proposed_share: float = 0.0, views: str = "turns"):
     """One training batch: `size` poses by the thesis's coin-flip sampler, `extra_poses` further coin-flip poses
-    of each one's patch, and a random k x pi/2 rotation of each patch with its poses. Returns the pose indices
+    of each one's patch, and each patch with its poses seen another way: a random k x pi/2 rotation (`views`
+    "turns"), or mirrored top to bottom at a coin flip ("rows", `flip_rows`). Returns the pose indices
     [B, 1 + K], the patches [B, C, 224, 224] and the rotated poses [B, 1 + K, 3]."""
-    return draw_paired_batch(split, size, gen, extra_poses, hard_share, centred_share, proposed_share, False)[:3]
+    return draw_paired_batch(split, size, gen, extra_poses, hard_share, centred_share, proposed_share, False,
+                             views)[:3]
 
 
 def draw_paired_batch(split: Split, size: int, gen: torch.Generator, extra_poses: int, hard_share: float | None,
-                      centred_share: float, proposed_share: float, paired: bool):
+                      centred_share: float, proposed_share: float, paired: bool, views: str = "turns"):
     """`draw_batch`'s batch and, when `paired` (a split read with `noise_free`), each patch's noise-free depth
     channel [B, 1, 224, 224] turned with it (else None): the same draws either way."""
     idx = balanced_batch(split, size, gen, hard_share, centred_share, proposed_share)
@@ -89,13 +95,20 @@ def draw_paired_batch(split: Split, size: int, gen: torch.Generator, extra_poses
         patches = torch.cat([patches, split.noise_free_depth(split.pose_patch[idx]).float()], dim=1)
     poses = split.poses[all_idx]
     kk = poses.shape[1]
-    k = torch.randint(4, (len(idx),), generator=gen)
-    for r in range(1, 4):
-        sel = torch.nonzero(k == r).flatten()
+    if views == "rows":
+        sel = torch.nonzero(torch.randint(2, (len(idx),), generator=gen) == 1).flatten()
         if len(sel):
-            rp, rq = rotate(patches[sel], poses[sel].reshape(-1, 3), r)
+            rp, rq = flip_rows(patches[sel], poses[sel].reshape(-1, 3))
             patches[sel] = rp
             poses[sel] = rq.reshape(len(sel), kk, 3)
+    else:
+        k = torch.randint(4, (len(idx),), generator=gen)
+        for r in range(1, 4):
+            sel = torch.nonzero(k == r).flatten()
+            if len(sel):
+                rp, rq = rotate(patches[sel], poses[sel].reshape(-1, 3), r)
+                patches[sel] = rp
+                poses[sel] = rq.reshape(len(sel), kk, 3)
     if paired:
         return all_idx, patches[:, :-1].contiguous(), poses, patches[:, -1:].contiguous()
     return all_idx, patches, poses, None
@@ -314,6 +327,10 @@ def main(argv=None):
     ap.add_argument("--graded-floor", type=float, default=0.0,
                     help=f"train a positive pose towards FLOOR + (1 - FLOOR) * min(1, robustness / {GRADED_FULL}) instead of 1, "
                          "its exact robustness from pose_robustness.npy (0: plain classes)")
+    ap.add_argument("--views", choices=VIEWS, default="turns",
+                    help="how each patch is shown: at a random quarter turn (turns, the thesis's), or mirrored top to "
+                         "bottom at a coin flip (rows: the stereo baseline stays along the patch's x, as /classify "
+                         "cuts it)")
     ap.add_argument("--ir-augment", type=float, default=0.0,
                     help="share of each Depth-IR batch whose IR gets another look (augment_ir: exposure curve, "
                          "shading, noise, projector dots, or no IR); 0: none")
@@ -433,7 +450,7 @@ def main(argv=None):
             group["lr"] = lr
         all_idx, patches, poses, noise_free = draw_paired_batch(train, args.batch, gen, args.extra_poses,
                                                                 args.hard_share, args.centred_share,
-                                                                args.proposed_share, paired)
+                                                                args.proposed_share, paired, args.views)
         # Dark surfaces are found in the IR as the sensor imaged it, before augment_ir changes its look.
         if args.dark_dropout > 0:
             eligible = None
@@ -533,7 +550,10 @@ def main(argv=None):
             + (f"; plus {args.noise_free_features:g} x the trunk maps' squared difference (relative to the teacher's "
                f"mean square) and {args.noise_free_distill:g} x the cross-entropy against the pose probabilities of "
                f"a frozen teacher ({args.teacher.name}) shown the noise-free depth of the same patches" if paired else ""),
-            "sampler": "coin flip per sample for the class, random rotation by k*pi/2; "
+            "sampler": "coin flip per sample for the class, "
+            + ("random rotation by k*pi/2; " if args.views == "turns"
+               else "mirrored top to bottom at a coin flip (rows kept as rows: no turn); ")
+            + 
             f"{args.extra_poses} further coin-flip poses of each sampled patch share its trunk run; "
             f"{args.centred_share:.0%} of each batch from the poses of centred patches (where the export has them); "
             + (f"{args.proposed_share:.0%} from the proposed patches' poses (positive on the sensor depth), balanced "

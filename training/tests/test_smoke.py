@@ -14,7 +14,8 @@ from grasplab_bin import run
 from grasplab_train import average, fit, from_onnx, train
 from grasplab_train.average import training_batches
 from grasplab_train.data import PROPOSED, Split, balanced_batch, read_index
-from grasplab_train.model import GraspNet, ServedModel, load_checkpoint, local_features, rotate, save_checkpoint
+from grasplab_train.model import (GraspNet, ServedModel, flip_rows, load_checkpoint, local_features, rotate,
+                                  save_checkpoint)
 
 
 def test_two_steps_export_and_tract_agree(tmp_path):
@@ -305,6 +306,40 @@ def test_rotation_moves_pixels_and_poses_together():
     # A direction along x becomes one along -y after one turn (rot90 is counter-clockwise on screen).
     _, p = rotate(img, torch.tensor([[0.0, 0.0, 0.0]]), 1)
     assert abs(float(p[0, 2]) - np.pi / 2) < 1e-6
+
+
+def test_a_mirror_of_the_rows_moves_pixels_and_poses_together_and_keeps_left_and_right():
+    img = torch.zeros(1, 1, 224, 224)
+    img[0, 0, 30, 100] = 1.0  # pixel (x=100, y=30)
+    img[0, 0, 30, 101] = 0.5  # its right-hand neighbour along the pose's axis (theta 0)
+    pose = torch.tensor([[100.0, 30.0, 0.3]])
+    r, p = flip_rows(img, pose)
+    y, x = divmod(int(torch.argmax(r)), 224)
+    assert (x, y) == (int(p[0, 0]), int(p[0, 1])) == (100, 193)
+    assert float(r[0, 0, 193, 101]) == 0.5  # right stays right: the baseline's side is kept
+    # The line of the closing axis is mirrored: theta to -theta (mod pi), and twice is the pose again.
+    assert abs(float(p[0, 2]) - (np.pi - 0.3)) < 1e-6
+    r2, p2 = flip_rows(r, p)
+    assert torch.equal(r2, img) and torch.allclose(p2, pose, atol=1e-6)
+
+
+def test_rows_views_draw_each_patch_as_it_is_or_mirrored_never_turned(tmp_path):
+    run("synth", "--out", tmp_path / "scenes", "--scenes", "3", "--seed", "5", "--width", "320", "--height", "240")
+    run("import", tmp_path / "scenes", "--data", tmp_path / "store")
+    run("dataset", "--data", tmp_path / "store", "--out", tmp_path / "ds", "--val-fraction", "0.34")
+    split = Split(tmp_path / "ds", "train", "ir,depth")
+    idx, patches, poses = train.draw_batch(split, 64, torch.Generator().manual_seed(3), 2, views="rows")
+    seen = []
+    for i, row in enumerate(split.pose_patch[idx[:, 0]]):
+        patch, first = split.patches[row].float(), split.poses[idx[i]]
+        if torch.equal(patch, patches[i]):
+            assert torch.allclose(poses[i], first)
+            seen.append("as is")
+        else:
+            mirrored, moved = flip_rows(patch.unsqueeze(0), first)
+            assert torch.equal(mirrored[0], patches[i]) and torch.allclose(poses[i], moved, atol=1e-5)
+            seen.append("mirrored")
+    assert set(seen) == {"as is", "mirrored"}
 
 
 def test_served_model_equals_one_pose_at_a_time():
