@@ -1035,8 +1035,8 @@ pub fn balanced_accuracy(
 ) -> Result<(Vec<Balanced>, Vec<ScenePoses>), EvalError> {
     let (poses_per_scene, seed) = (opts.poses_per_scene, opts.seed);
     let mut kept: Vec<ScenePoses> = Vec::new();
-    let mut by_folder: BTreeMap<String, Balanced> = BTreeMap::new();
-    let mut scored: BTreeMap<String, Vec<(f32, bool)>> = BTreeMap::new();
+    // Each folder's row, and its poses' (score, positive) pairs for the ROC area.
+    let mut by_folder: BTreeMap<String, (Balanced, Vec<(f32, bool)>)> = BTreeMap::new();
     let empty = |folder: &str| Balanced {
         folder: folder.to_string(),
         scenes: 0,
@@ -1061,9 +1061,9 @@ pub fn balanced_accuracy(
         let poses: Vec<GraspPose> = drawn.iter().map(|d| d.pose).collect();
         let scores =
             crate::scoring::classify(model, &shot, &poses).map_err(|e| EvalError::Model { scene: id, source: e })?;
-        let row = by_folder.entry(info.folder.clone()).or_insert_with(|| empty(&info.folder));
+        let (row, scored) = by_folder.entry(info.folder.clone()).or_insert_with(|| (empty(&info.folder), Vec::new()));
         row.scenes += 1;
-        scored.entry(info.folder.clone()).or_default().extend(drawn.iter().zip(&scores).map(|(d, &p)| (p, d.positive)));
+        scored.extend(drawn.iter().zip(&scores).map(|(d, &p)| (p, d.positive)));
         let unread: Vec<bool> =
             drawn.iter().map(|d| d.positive && !depth.reads_within(d.pose.x, d.pose.y, CENTRE_READ_PX)).collect();
         if opts.keep_poses {
@@ -1116,10 +1116,10 @@ pub fn balanced_accuracy(
         }
         progress(done + 1, scene_ids.len());
     }
-    let mut rows: Vec<Balanced> = by_folder.into_values().collect();
-    for r in &mut rows {
+    let (mut rows, scored): (Vec<Balanced>, Vec<Vec<(f32, bool)>>) = by_folder.into_values().unzip();
+    for (r, scored) in rows.iter_mut().zip(&scored) {
         r.interval = Balanced::bootstrap(&r.per_scene.iter().collect::<Vec<_>>());
-        r.roc_area = scored.get(&r.folder).and_then(|v| roc_area(v));
+        r.roc_area = roc_area(scored);
     }
     if rows.len() > 1 {
         let mut all = empty("all");
@@ -1131,7 +1131,7 @@ pub fn balanced_accuracy(
             }
         }
         all.interval = Balanced::bootstrap(&rows.iter().flat_map(|r| &r.per_scene).collect::<Vec<_>>());
-        all.roc_area = roc_area(&scored.into_values().flatten().collect::<Vec<_>>());
+        all.roc_area = roc_area(&scored.concat());
         rows.push(all);
     }
     Ok((rows, kept))

@@ -95,20 +95,18 @@ def draw_paired_batch(split: Split, size: int, gen: torch.Generator, extra_poses
         patches = torch.cat([patches, split.noise_free_depth(split.pose_patch[idx]).float()], dim=1)
     poses = split.poses[all_idx]
     kk = poses.shape[1]
+    # Each patch draws one of its views; view 0 is the patch as cut.
     if views == "rows":
-        sel = torch.nonzero(torch.randint(2, (len(idx),), generator=gen) == 1).flatten()
+        moves = [flip_rows]
+    else:
+        moves = [lambda p, q, r=r: rotate(p, q, r) for r in range(1, 4)]
+    k = torch.randint(1 + len(moves), (len(idx),), generator=gen)
+    for r, move in enumerate(moves, start=1):
+        sel = torch.nonzero(k == r).flatten()
         if len(sel):
-            rp, rq = flip_rows(patches[sel], poses[sel].reshape(-1, 3))
+            rp, rq = move(patches[sel], poses[sel].reshape(-1, 3))
             patches[sel] = rp
             poses[sel] = rq.reshape(len(sel), kk, 3)
-    else:
-        k = torch.randint(4, (len(idx),), generator=gen)
-        for r in range(1, 4):
-            sel = torch.nonzero(k == r).flatten()
-            if len(sel):
-                rp, rq = rotate(patches[sel], poses[sel].reshape(-1, 3), r)
-                patches[sel] = rp
-                poses[sel] = rq.reshape(len(sel), kk, 3)
     if paired:
         return all_idx, patches[:, :-1].contiguous(), poses, patches[:, -1:].contiguous()
     return all_idx, patches, poses, None
