@@ -70,14 +70,17 @@ def evaluate(net: GraspNet, split: Split, idx: torch.Tensor, batch: int = 500) -
     return np.concatenate(out) if out else np.zeros(0)
 
 
-VIEWS = ("turns", "rows")  # train --views: every quarter turn (the thesis's), or only a top-to-bottom mirror
+# train --views: every quarter turn (the thesis's), only a top-to-bottom mirror, or all eight of the square's
+# symmetries (every quarter turn, each also mirrored)
+VIEWS = ("turns", "rows", "dihedral")
 
 
 def draw_batch(split: Split, size: int, gen: torch.Generator, extra_poses: int, hard_share: float | None = None,
                centred_share: float = 0.0, proposed_share: float = 0.0, views: str = "turns"):
     """One training batch: `size` poses by the thesis's coin-flip sampler, `extra_poses` further coin-flip poses
     of each one's patch, and each patch with its poses seen another way: a random k x pi/2 rotation (`views`
-    "turns"), or mirrored top to bottom at a coin flip ("rows", `flip_rows`). Returns the pose indices
+    "turns"), mirrored top to bottom at a coin flip ("rows", `flip_rows`), or one of the eight (a random
+    quarter turn, then mirrored at a coin flip: "dihedral"). Returns the pose indices
     [B, 1 + K], the patches [B, C, 224, 224] and the rotated poses [B, 1 + K, 3]."""
     return draw_paired_batch(split, size, gen, extra_poses, hard_share, centred_share, proposed_share, False,
                              views)[:3]
@@ -96,10 +99,14 @@ def draw_paired_batch(split: Split, size: int, gen: torch.Generator, extra_poses
     poses = split.poses[all_idx]
     kk = poses.shape[1]
     # Each patch draws one of its views; view 0 is the patch as cut.
+    turns = [lambda p, q, r=r: rotate(p, q, r) for r in range(1, 4)]
     if views == "rows":
         moves = [flip_rows]
+    elif views == "dihedral":
+        # Views 1-3 turn by 1-3 quarter turns; views 4-7 mirror the patch turned by 0-3.
+        moves = turns + [lambda p, q, r=r: flip_rows(*rotate(p, q, r)) for r in range(4)]
     else:
-        moves = [lambda p, q, r=r: rotate(p, q, r) for r in range(1, 4)]
+        moves = turns
     k = torch.randint(1 + len(moves), (len(idx),), generator=gen)
     for r, move in enumerate(moves, start=1):
         sel = torch.nonzero(k == r).flatten()
@@ -326,9 +333,10 @@ def main(argv=None):
                     help=f"train a positive pose towards FLOOR + (1 - FLOOR) * min(1, robustness / {GRADED_FULL}) instead of 1, "
                          "its exact robustness from pose_robustness.npy (0: plain classes)")
     ap.add_argument("--views", choices=VIEWS, default="turns",
-                    help="how each patch is shown: at a random quarter turn (turns, the thesis's), or mirrored top to "
+                    help="how each patch is shown: at a random quarter turn (turns, the thesis's), mirrored top to "
                          "bottom at a coin flip (rows: the stereo baseline stays along the patch's x, as /classify "
-                         "cuts it)")
+                         "cuts it), or at a random quarter turn and then mirrored at a coin flip (dihedral: all "
+                         "eight symmetries of the square)")
     ap.add_argument("--ir-augment", type=float, default=0.0,
                     help="share of each Depth-IR batch whose IR gets another look (augment_ir: exposure curve, "
                          "shading, noise, projector dots, or no IR); 0: none")
@@ -549,8 +557,10 @@ def main(argv=None):
                f"mean square) and {args.noise_free_distill:g} x the cross-entropy against the pose probabilities of "
                f"a frozen teacher ({args.teacher.name}) shown the noise-free depth of the same patches" if paired else ""),
             "sampler": "coin flip per sample for the class, "
-            + ("random rotation by k*pi/2; " if args.views == "turns"
-               else "mirrored top to bottom at a coin flip (rows kept as rows: no turn); ")
+            + {"turns": "random rotation by k*pi/2; ",
+               "rows": "mirrored top to bottom at a coin flip (rows kept as rows: no turn); ",
+               "dihedral": "random rotation by k*pi/2, then mirrored top to bottom at a coin flip (the square's "
+                           "eight symmetries); "}[args.views]
             + 
             f"{args.extra_poses} further coin-flip poses of each sampled patch share its trunk run; "
             f"{args.centred_share:.0%} of each batch from the poses of centred patches (where the export has them); "

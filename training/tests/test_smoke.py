@@ -342,6 +342,29 @@ def test_rows_views_draw_each_patch_as_it_is_or_mirrored_never_turned(tmp_path):
     assert set(seen) == {"as is", "mirrored"}
 
 
+def test_dihedral_views_draw_every_symmetry_of_the_square_with_its_poses_moved_alike(tmp_path):
+    run("synth", "--out", tmp_path / "scenes", "--scenes", "3", "--seed", "5", "--width", "320", "--height", "240")
+    run("import", tmp_path / "scenes", "--data", tmp_path / "store")
+    run("dataset", "--data", tmp_path / "store", "--out", tmp_path / "ds", "--val-fraction", "0.34")
+    split = Split(tmp_path / "ds", "train", "ir,depth")
+    idx, patches, poses = train.draw_batch(split, 96, torch.Generator().manual_seed(3), 2, views="dihedral")
+    seen = set()
+    for i, row in enumerate(split.pose_patch[idx[:, 0]]):
+        patch, first = split.patches[row].float().unsqueeze(0), split.poses[idx[i]]
+        views = []
+        for mirrored in (False, True):
+            for k in range(4):
+                p, q = rotate(patch, first, k)
+                if mirrored:
+                    p, q = flip_rows(p, q)
+                views.append(((k, mirrored), p[0], q))
+        # A patch may look alike under two symmetries; its poses tell them apart.
+        match = [v for v, p, q in views if torch.equal(p, patches[i]) and torch.allclose(q, poses[i], atol=1e-4)]
+        assert match, f"sample {i} is none of its patch's eight views"
+        seen.add(match[0])
+    assert len(seen) == 8
+
+
 def test_served_model_equals_one_pose_at_a_time():
     torch.manual_seed(0)
     patches = torch.rand(2, 1, 224, 224) * 255
