@@ -18,10 +18,16 @@ from grasplab_train.model import (GraspNet, ServedModel, flip_rows, load_checkpo
                                   save_checkpoint)
 
 
-def test_two_steps_export_and_tract_agree(tmp_path):
+def small_export(tmp_path):
+    """Three small synth scenes rendered, imported and exported (a third held out) into tmp_path / "ds"."""
     run("synth", "--out", tmp_path / "scenes", "--scenes", "3", "--seed", "5", "--width", "320", "--height", "240")
     run("import", tmp_path / "scenes", "--data", tmp_path / "store")
     run("dataset", "--data", tmp_path / "store", "--out", tmp_path / "ds", "--val-fraction", "0.34")
+    return tmp_path / "ds"
+
+
+def test_two_steps_export_and_tract_agree(tmp_path):
+    small_export(tmp_path)
     index = json.loads((tmp_path / "ds" / "index.json").read_text())
     assert index["train"]["patches"] > 0 and index["val"]["patches"] > 0
     # Centred patches (patch_class 3) come with the default export, and the sampler finds them.
@@ -324,9 +330,7 @@ def test_a_mirror_of_the_rows_moves_pixels_and_poses_together_and_keeps_left_and
 
 
 def test_rows_views_draw_each_patch_as_it_is_or_mirrored_never_turned(tmp_path):
-    run("synth", "--out", tmp_path / "scenes", "--scenes", "3", "--seed", "5", "--width", "320", "--height", "240")
-    run("import", tmp_path / "scenes", "--data", tmp_path / "store")
-    run("dataset", "--data", tmp_path / "store", "--out", tmp_path / "ds", "--val-fraction", "0.34")
+    small_export(tmp_path)
     split = Split(tmp_path / "ds", "train", "ir,depth")
     idx, patches, poses = train.draw_batch(split, 64, torch.Generator().manual_seed(3), 2, views="rows")
     seen = []
@@ -343,9 +347,7 @@ def test_rows_views_draw_each_patch_as_it_is_or_mirrored_never_turned(tmp_path):
 
 
 def test_dihedral_views_draw_every_symmetry_of_the_square_with_its_poses_moved_alike(tmp_path):
-    run("synth", "--out", tmp_path / "scenes", "--scenes", "3", "--seed", "5", "--width", "320", "--height", "240")
-    run("import", tmp_path / "scenes", "--data", tmp_path / "store")
-    run("dataset", "--data", tmp_path / "store", "--out", tmp_path / "ds", "--val-fraction", "0.34")
+    small_export(tmp_path)
     split = Split(tmp_path / "ds", "train", "ir,depth")
     idx, patches, poses = train.draw_batch(split, 96, torch.Generator().manual_seed(3), 2, views="dihedral")
     seen = set()
