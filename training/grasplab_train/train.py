@@ -70,9 +70,18 @@ def evaluate(net: GraspNet, split: Split, idx: torch.Tensor, batch: int = 500) -
     return np.concatenate(out) if out else np.zeros(0)
 
 
-# train --views: every quarter turn (the thesis's), only a top-to-bottom mirror, or all eight of the square's
-# symmetries (every quarter turn, each also mirrored)
-VIEWS = ("turns", "rows", "dihedral")
+_TURNS = [lambda p, q, r=r: rotate(p, q, r) for r in range(1, 4)]
+# train --views: the moves besides the patch as cut (view 0) that a patch may draw, each with its sampler's words
+# on the card. Every quarter turn (the thesis's); only a top-to-bottom mirror; or all eight of the square's
+# symmetries (views 1-3 the turns, 4-7 the mirror of the patch turned by 0-3).
+VIEW_MOVES = {
+    "turns": (_TURNS, "random rotation by k*pi/2"),
+    "rows": ([flip_rows], "mirrored top to bottom at a coin flip (rows kept as rows: no turn)"),
+    "dihedral": (_TURNS + [lambda p, q, r=r: flip_rows(*rotate(p, q, r)) for r in range(4)],
+                 "random rotation by k*pi/2, then mirrored top to bottom at a coin flip (the square's eight "
+                 "symmetries)"),
+}
+VIEWS = tuple(VIEW_MOVES)
 
 
 def draw_batch(split: Split, size: int, gen: torch.Generator, extra_poses: int, hard_share: float | None = None,
@@ -99,14 +108,7 @@ def draw_paired_batch(split: Split, size: int, gen: torch.Generator, extra_poses
     poses = split.poses[all_idx]
     kk = poses.shape[1]
     # Each patch draws one of its views; view 0 is the patch as cut.
-    turns = [lambda p, q, r=r: rotate(p, q, r) for r in range(1, 4)]
-    if views == "rows":
-        moves = [flip_rows]
-    elif views == "dihedral":
-        # Views 1-3 turn by 1-3 quarter turns; views 4-7 mirror the patch turned by 0-3.
-        moves = turns + [lambda p, q, r=r: flip_rows(*rotate(p, q, r)) for r in range(4)]
-    else:
-        moves = turns
+    moves = VIEW_MOVES[views][0]
     k = torch.randint(1 + len(moves), (len(idx),), generator=gen)
     for r, move in enumerate(moves, start=1):
         sel = torch.nonzero(k == r).flatten()
@@ -556,12 +558,7 @@ def main(argv=None):
             + (f"; plus {args.noise_free_features:g} x the trunk maps' squared difference (relative to the teacher's "
                f"mean square) and {args.noise_free_distill:g} x the cross-entropy against the pose probabilities of "
                f"a frozen teacher ({args.teacher.name}) shown the noise-free depth of the same patches" if paired else ""),
-            "sampler": "coin flip per sample for the class, "
-            + {"turns": "random rotation by k*pi/2; ",
-               "rows": "mirrored top to bottom at a coin flip (rows kept as rows: no turn); ",
-               "dihedral": "random rotation by k*pi/2, then mirrored top to bottom at a coin flip (the square's "
-                           "eight symmetries); "}[args.views]
-            + 
+            "sampler": f"coin flip per sample for the class, {VIEW_MOVES[args.views][1]}; "
             f"{args.extra_poses} further coin-flip poses of each sampled patch share its trunk run; "
             f"{args.centred_share:.0%} of each batch from the poses of centred patches (where the export has them); "
             + (f"{args.proposed_share:.0%} from the proposed patches' poses (positive on the sensor depth), balanced "

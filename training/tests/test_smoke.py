@@ -27,11 +27,11 @@ def small_export(tmp_path):
 
 
 def test_two_steps_export_and_tract_agree(tmp_path):
-    small_export(tmp_path)
-    index = json.loads((tmp_path / "ds" / "index.json").read_text())
+    ds = small_export(tmp_path)
+    index = json.loads((ds / "index.json").read_text())
     assert index["train"]["patches"] > 0 and index["val"]["patches"] > 0
     # Centred patches (patch_class 3) come with the default export, and the sampler finds them.
-    split = Split(tmp_path / "ds", "train", "depth")
+    split = Split(ds, "train", "depth")
     assert np.sum(split.patch_class == 3) > 0 and len(split.centred_first) == np.sum(split.patch_class == 3)
     batch = balanced_batch(split, 40, torch.Generator().manual_seed(0), centred_share=0.5)
     assert int(np.sum(split.patch_class[split.pose_patch[batch[:20]].numpy()] == 3)) == 20
@@ -39,14 +39,14 @@ def test_two_steps_export_and_tract_agree(tmp_path):
     positive = split.success == 1
     assert torch.all((split.robustness > 0) == positive) and torch.any(split.robustness[positive] < 1)
     # Two exports trained on as one: the second's poses still point at its own patches.
-    both = Split([tmp_path / "ds", tmp_path / "ds"], "train", "depth")
+    both = Split([ds, ds], "train", "depth")
     n, m = len(split), len(split.patches)
     assert len(both) == 2 * n and len(both.patches) == 2 * m and len(both.centred_first) == 2 * len(split.centred_first)
     assert torch.equal(both.pose_patch[n:], split.pose_patch + m) and torch.equal(both.patches[m:], split.patches)
     assert torch.equal(both.kind[n:], split.kind) and torch.equal(both.robustness[n:], split.robustness)
     assert torch.equal(both.pos_start[m:], split.pos_start + len(split.positive))
     # Weighted: the second export's poses stand three times in the pools drawn from, its patches once.
-    weighted = Split([tmp_path / "ds", tmp_path / "ds"], "train", "depth", weights=[1, 3])
+    weighted = Split([ds, ds], "train", "depth", weights=[1, 3])
     assert len(weighted.patches) == 2 * m and torch.equal(weighted.positive, both.positive)
     assert len(weighted.draw_positive) == 4 * len(split.positive) and len(weighted.draw_hard) == 4 * len(split.hard)
     assert len(weighted.draw_centred_negative) == 4 * len(split.centred_negative)
@@ -55,27 +55,27 @@ def test_two_steps_export_and_tract_agree(tmp_path):
     assert 0.7 < second < 0.8, second
     assert float((both.pose_patch[balanced_batch(both, 4000, torch.Generator().manual_seed(1))] >= m).float().mean()) < 0.55
     with pytest.raises(ValueError):
-        Split([tmp_path / "ds", tmp_path / "ds"], "train", "depth", weights=[1])
-    twice = read_index([tmp_path / "ds", tmp_path / "ds"])
+        Split([ds, ds], "train", "depth", weights=[1])
+    twice = read_index([ds, ds])
     assert twice["train"]["patches"] == 2 * index["train"]["patches"]
     assert len(twice["val"]["scenes"]) == 2 * len(index["val"]["scenes"])
 
     out = tmp_path / "model" / "tiny"
-    train.main(["--data", str(tmp_path / "ds"), "--channels", "ir,depth", "--out", str(out), "--steps", "2",
+    train.main(["--data", str(ds), "--channels", "ir,depth", "--out", str(out), "--steps", "2",
                 "--batch", "16", "--val-every", "1", "--val-poses", "64", "--data-weight", "2"])
     card = json.loads(out.with_suffix(".json").read_text())
     assert card["channels"] == ["ir", "depth"] and card["training"]["steps"] == 2
     assert card["data"]["data_weight"] == [2]
     assert 0.0 <= card["metrics_val_poses"]["centred_balanced_accuracy_0.5"] <= 1.0
     # fit.breakdown reads the run's own figure on the same poses, and takes every one of them apart.
-    val = Split(tmp_path / "ds", "val", "ir,depth")
+    val = Split(ds, "val", "ir,depth")
     parts = fit.breakdown(load_checkpoint(out.with_suffix(".pt")), val, 64)
     assert parts["balanced"] == pytest.approx(card["metrics_val_poses"]["centred_balanced_accuracy_0.5"])
     counted = sum(p["n"] for p in parts["positives"]) + sum(n["n"] for n in parts["negatives"])
     assert counted == min(64, len(val.centred_first)) and sum(p["n"] for p in parts["positives"]) > 0
 
     # The same inputs through PyTorch (the served form) and through tract.
-    patches = np.load(tmp_path / "ds" / "train" / "patches.npy")[:3].astype(np.float32)
+    patches = np.load(ds / "train" / "patches.npy")[:3].astype(np.float32)
     rng = np.random.default_rng(0)
     poses = np.stack([rng.uniform(0, 223, (3, 40)), rng.uniform(0, 223, (3, 40)), rng.uniform(0, np.pi, (3, 40))], -1).astype(np.float32)
     np.save(tmp_path / "patches.npy", patches)
@@ -91,13 +91,13 @@ def test_two_steps_export_and_tract_agree(tmp_path):
 
     # A finished run resumed hands its data and training on as the card's earlier phases.
     again = tmp_path / "model" / "again"
-    train.main(["--data", str(tmp_path / "ds"), "--channels", "ir,depth", "--out", str(again), "--steps", "1",
+    train.main(["--data", str(ds), "--channels", "ir,depth", "--out", str(again), "--steps", "1",
                 "--batch", "16", "--val-every", "1", "--val-poses", "64", "--resume", str(out.with_suffix(".pt"))])
     card = json.loads(again.with_suffix(".json").read_text())
     assert [p["training"]["steps"] for p in card["earlier_phases"]] == [2] and card["training"]["steps"] == 3
 
     # A run killed after a periodic checkpoint resumes from it: weights, Adam state, the log so far.
-    small = ["--data", str(tmp_path / "ds"), "--channels", "depth", "--batch", "16", "--val-every", "10",
+    small = ["--data", str(ds), "--channels", "depth", "--batch", "16", "--val-every", "10",
              "--val-poses", "64"]
     ck = tmp_path / "model" / "ck"
     train.main(small + ["--out", str(ck), "--steps", "3", "--checkpoint-every", "2"])
@@ -128,7 +128,7 @@ def test_two_steps_export_and_tract_agree(tmp_path):
     # A served ONNX file alone becomes a checkpoint again: the same served function, batch-norm statistics that
     # make training mode agree with it on the batches they came from, and a resumed run that counts on.
     rebuilt = tmp_path / "model" / "rebuilt.pt"
-    from_onnx.main(["--onnx", str(graded.with_suffix(".onnx")), "--data", str(tmp_path / "ds"), "--channels", "depth",
+    from_onnx.main(["--onnx", str(graded.with_suffix(".onnx")), "--data", str(ds), "--channels", "depth",
                     "--out", str(rebuilt), "--batches", "2", "--batch", "16"])
     net = load_checkpoint(rebuilt)
     assert net.local and net.channels == 1
@@ -136,7 +136,7 @@ def test_two_steps_export_and_tract_agree(tmp_path):
     with torch.no_grad():
         again_scores = ServedModel(net)(torch.from_numpy(one), torch.from_numpy(poses)).numpy()
     assert np.max(np.abs(torch_scores - again_scores)) < 1e-5
-    one_batch = list(training_batches(Split(tmp_path / "ds", "train", "depth"), 1, 16, 15, 0.5, 3))
+    one_batch = list(training_batches(Split(ds, "train", "depth"), 1, 16, 15, 0.5, 3))
     fresh = from_onnx.calibrate(from_onnx.rebuild(from_onnx.served_weights(graded.with_suffix(".onnx"))), one_batch)
     with torch.no_grad():
         served = fresh.eval().forward_many(*one_batch[0])
@@ -154,14 +154,14 @@ def test_two_steps_export_and_tract_agree(tmp_path):
     # A Depth model resumed as a Depth-IR run gains the IR channel, counts on, says so, and validates on the
     # exports it is told to; a Depth-IR checkpoint resumed as a Depth run is refused.
     with_ir = tmp_path / "model" / "with-ir"
-    train.main(["--data", str(tmp_path / "ds"), "--val-data", str(tmp_path / "ds"), "--channels", "ir,depth",
+    train.main(["--data", str(ds), "--val-data", str(ds), "--channels", "ir,depth",
                 "--out", str(with_ir), "--steps", "1", "--batch", "16", "--val-every", "10", "--val-poses", "64",
                 "--local", "--resume", str(onward.with_suffix(".pt"))])
     assert load_checkpoint(with_ir.with_suffix(".pt")).channels == 2
     assert steps(with_ir.with_suffix(".log.jsonl")) == [1, 2, 3, 4, 5, 6, 7]
     card = json.loads(with_ir.with_suffix(".json").read_text())
     assert "IR channel at zero weight" in card["training"]["resumed"] and card["channels"] == ["ir", "depth"]
-    assert card["data"]["val_dataset"] == str(tmp_path / "ds")
+    assert card["data"]["val_dataset"] == str(ds)
     with pytest.raises(SystemExit, match=r"2 input channel\(s\)"):
         train.main(small + ["--out", str(tmp_path / "model" / "refused"), "--steps", "1", "--local",
                             "--resume", str(with_ir.with_suffix(".pt"))])
@@ -199,7 +199,7 @@ def test_two_steps_export_and_tract_agree(tmp_path):
     mean = average.average([a, b])
     assert torch.allclose(mean.fc2.weight, (a.fc2.weight + b.fc2.weight) / 2)
     assert torch.all(mean.bn1.running_mean == 0)
-    average.recompute_batch_norm(mean, Split(tmp_path / "ds", "train", "depth"), 2, 16, 15, 0.5, 1)
+    average.recompute_batch_norm(mean, Split(ds, "train", "depth"), 2, 16, 15, 0.5, 1)
     assert not torch.any(mean.bn1.running_mean == 0) and not mean.training
 
 
@@ -330,8 +330,7 @@ def test_a_mirror_of_the_rows_moves_pixels_and_poses_together_and_keeps_left_and
 
 
 def test_rows_views_draw_each_patch_as_it_is_or_mirrored_never_turned(tmp_path):
-    small_export(tmp_path)
-    split = Split(tmp_path / "ds", "train", "ir,depth")
+    split = Split(small_export(tmp_path), "train", "ir,depth")
     idx, patches, poses = train.draw_batch(split, 64, torch.Generator().manual_seed(3), 2, views="rows")
     seen = []
     for i, row in enumerate(split.pose_patch[idx[:, 0]]):
@@ -347,8 +346,7 @@ def test_rows_views_draw_each_patch_as_it_is_or_mirrored_never_turned(tmp_path):
 
 
 def test_dihedral_views_draw_every_symmetry_of_the_square_with_its_poses_moved_alike(tmp_path):
-    small_export(tmp_path)
-    split = Split(tmp_path / "ds", "train", "ir,depth")
+    split = Split(small_export(tmp_path), "train", "ir,depth")
     idx, patches, poses = train.draw_batch(split, 96, torch.Generator().manual_seed(3), 2, views="dihedral")
     seen = set()
     for i, row in enumerate(split.pose_patch[idx[:, 0]]):
