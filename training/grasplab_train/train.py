@@ -366,8 +366,9 @@ def main(argv=None):
                     help="continue from NAME.pt; steps count on from its log NAME.log.jsonl, the Adam state comes from "
                          "NAME.opt.pt when there is one (a periodic checkpoint), else restarts")
     ap.add_argument("--checkpoint-every", type=int, default=100,
-                    help="every N steps write OUT.ckpt.pt, OUT.ckpt.opt.pt and OUT.ckpt.log.jsonl, so that a run "
-                         "killed at any point resumes with --resume OUT.ckpt.pt (0: only at the end)")
+                    help="every N steps write OUT.ckpt.pt, OUT.ckpt.opt.pt, OUT.ckpt.rng.pt and OUT.ckpt.log.jsonl, so that "
+                         "a run killed at any point resumes with --resume OUT.ckpt.pt and draws the batches it "
+                         "would have drawn (0: only at the end)")
     args = ap.parse_args(argv)
     try:
         check_weights(args.data_weight, len(args.data))
@@ -435,6 +436,14 @@ def main(argv=None):
     if args.resume and args.resume.with_suffix(".opt.pt").exists() and not (gained_local or gained_ir or widened):
         opt.load_state_dict(torch.load(args.resume.with_suffix(".opt.pt"), weights_only=True))
         resumed_adam = True
+    # A killed run goes on with the random state it had, so that it draws the batches (and augmentations) the run
+    # would have drawn; without it the sampler restarts at the seed and replays the first steps' draws.
+    resumed_rng = False
+    if args.resume and args.resume.with_suffix(".rng.pt").exists():
+        rng = torch.load(args.resume.with_suffix(".rng.pt"), weights_only=True)
+        gen.set_state(rng["sampler"])
+        torch.set_rng_state(rng["torch"])
+        resumed_rng = True
     # A positive weight w moves the loss optimum from p to w·p / (w·p + 1 − p): the same ranking, surer positives.
     loss_fn = nn.CrossEntropyLoss(weight=torch.tensor([1.0, args.pos_weight]))
     val_idx = torch.randperm(len(val), generator=torch.Generator().manual_seed(99))[: args.val_poses]
@@ -499,7 +508,7 @@ def main(argv=None):
         log.flush()
         history.append(rec)
         if args.checkpoint_every and step % args.checkpoint_every == 0 and step != last:
-            write_checkpoint(net, opt, args.out.with_suffix(".ckpt.pt"), history_before + history)
+            write_checkpoint(net, opt, gen, args.out.with_suffix(".ckpt.pt"), history_before + history)
     elapsed = time.time() - started
 
     net.eval()
@@ -545,8 +554,9 @@ def main(argv=None):
         "training": {
             "seed": args.seed,
             "steps": last,
-            "resumed": ("continued at step %d from a checkpoint (Adam state %s)%s"
+            "resumed": ("continued at step %d from a checkpoint (Adam state %s, random state %s)%s"
                         % (first_step, "restored" if resumed_adam else "restarted",
+                           "restored" if resumed_rng else "restarted at the seed",
                            ", a Depth model given an IR channel at zero weight (GraspNet.with_ir)" if gained_ir else "")
                         + (", widened from %s" % widened_from if widened else ""))
             if args.resume else None,
@@ -591,13 +601,14 @@ def main(argv=None):
     print(json.dumps(final))
 
 
-def write_checkpoint(net, opt, path: Path, history) -> None:
-    """Weights, Adam state and the log so far, each written to a temporary file and renamed, so that a run
-    killed mid-write leaves the previous checkpoint whole."""
+def write_checkpoint(net, opt, gen, path: Path, history) -> None:
+    """Weights, Adam state, the random state (the sampler's and torch's) and the log so far, each written to a
+    temporary file and renamed, so that a run killed mid-write leaves the previous checkpoint whole."""
     was_training = net.training
     for target, write in [
         (path, lambda p: save_checkpoint(net, p)),
         (path.with_suffix(".opt.pt"), lambda p: torch.save(opt.state_dict(), p)),
+        (path.with_suffix(".rng.pt"), lambda p: torch.save({"sampler": gen.get_state(), "torch": torch.get_rng_state()}, p)),
         (path.with_suffix(".log.jsonl"), lambda p: Path(p).write_text("".join(json.dumps(r) + "\n" for r in history))),
     ]:
         tmp = target.with_name(target.name + ".tmp")

@@ -96,14 +96,20 @@ def test_two_steps_export_and_tract_agree(tmp_path):
     card = json.loads(again.with_suffix(".json").read_text())
     assert [p["training"]["steps"] for p in card["earlier_phases"]] == [2] and card["training"]["steps"] == 3
 
-    # A run killed after a periodic checkpoint resumes from it: weights, Adam state, the log so far.
+    # A run killed after a periodic checkpoint resumes from it: weights, Adam state, random state, the log so far.
     small = ["--data", str(ds), "--channels", "depth", "--batch", "16", "--val-every", "10",
-             "--val-poses", "64"]
+             "--val-poses", "64", "--threads", "1"]
     ck = tmp_path / "model" / "ck"
     train.main(small + ["--out", str(ck), "--steps", "3", "--checkpoint-every", "2"])
     ckpt = ck.with_suffix(".ckpt.pt")
     steps = lambda log: [json.loads(line)["step"] for line in log.read_text().splitlines()]
     assert steps(ckpt.with_suffix(".log.jsonl")) == [1, 2] and ckpt.with_suffix(".opt.pt").exists()
+    # Its last step, run again from the checkpoint, is the step the uninterrupted run took: the same batch.
+    again3 = tmp_path / "model" / "again3"
+    train.main(small + ["--out", str(again3), "--steps", "1", "--resume", str(ckpt)])
+    loss3 = lambda log: [json.loads(line)["loss"] for line in log.read_text().splitlines()][2]
+    assert loss3(again3.with_suffix(".log.jsonl")) == loss3(ck.with_suffix(".log.jsonl"))
+    assert "random state restored" in json.loads(again3.with_suffix(".json").read_text())["training"]["resumed"]
     resumed = tmp_path / "model" / "resumed"
     train.main(small + ["--out", str(resumed), "--steps", "2", "--resume", str(ckpt)])
     assert steps(resumed.with_suffix(".log.jsonl")) == [1, 2, 3, 4]
