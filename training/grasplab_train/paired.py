@@ -38,16 +38,18 @@ def scene_counts(a: dict, b: dict, threshold: float):
     pose classes differ, since then the poses are not the same ones."""
     if sorted(a) != sorted(b):
         raise ValueError(f"the two files hold different scenes ({len(a)} and {len(b)})")
-    out = []
-    for m in (a, b):
+    for k in a:
+        if not np.array_equal(a[k][:, 1], b[k][:, 1]):
+            raise ValueError(f"scene {k}: the two files' poses differ")
+
+    def counts(m: dict) -> np.ndarray:
         rows = []
-        for k in sorted(a):
-            if not np.array_equal(a[k][:, 1], b[k][:, 1]):
-                raise ValueError(f"scene {k}: the two files' poses differ")
+        for k in sorted(m):
             s, y = m[k][:, 0] >= threshold, m[k][:, 1] > 0.5
             rows.append([np.sum(s & y), np.sum(~s & y), np.sum(~s & ~y), np.sum(s & ~y)])
-        out.append(np.array(rows, dtype=float))
-    return out[0], out[1]
+        return np.array(rows, dtype=float)
+
+    return counts(a), counts(b)
 
 
 def balanced(counts: np.ndarray) -> np.ndarray:

@@ -364,7 +364,8 @@ def main(argv=None):
                          "against --teacher's on the noise-free one; 0: none")
     ap.add_argument("--resume", type=Path,
                     help="continue from NAME.pt; steps count on from its log NAME.log.jsonl, the Adam state comes from "
-                         "NAME.opt.pt when there is one (a periodic checkpoint), else restarts")
+                         "NAME.opt.pt and the random state from NAME.rng.pt when there are (a periodic checkpoint), "
+                         "else they restart")
     ap.add_argument("--checkpoint-every", type=int, default=100,
                     help="every N steps write OUT.ckpt.pt, OUT.ckpt.opt.pt, OUT.ckpt.rng.pt and OUT.ckpt.log.jsonl, so that "
                          "a run killed at any point resumes with --resume OUT.ckpt.pt and draws the batches it "
