@@ -7,6 +7,7 @@
 #   training/stores.sh stores           # the 12 stores of the README's table that the tried runs are compared on
 #   training/stores.sh eval MODELS TAG  # grasp-ir-depth from MODELS (a folder) on each store → $ROOT/eval/TAG-S.json,
 #                                       # pybullet's per-pose files → $ROOT/pj/TAG-S.jsonl, and the summary table
+#                                       # (AGAINST=TAG2: beside another model's reports, with the differences)
 #
 # ROOT (default /tmp) holds everything; a store or export already there is kept. Run from anywhere; it needs
 # target/release/grasplab and training/.venv. About 20 min for exports, 15 for stores, 4 for an eval on 2 cores.
@@ -124,7 +125,8 @@ evaluate() {
         "$bin" eval --data "$R/$s" --models "$models" --model "$MODEL" --all --no-tables \
             --json "$R/eval/$tag-$s.json" "${extra[@]}" > "$R/eval/$tag-$s.txt"
     done
-    "$py" -m grasplab_train.summary --tag "$tag" --dir "$R/eval" --stores $stores --average $pybullet_stores --target "${TARGET:-0.9}"
+    "$py" -m grasplab_train.summary --tag "$tag" --dir "$R/eval" --stores $stores --average $pybullet_stores \
+        --target "${TARGET:-0.9}" ${AGAINST:+--against "$AGAINST"}
 }
 
 case "${1:-}" in

@@ -50,3 +50,17 @@ def test_a_store_of_one_folder_is_its_own_all_row():
     lines, mean = summary.summarise({"c": report(row("eval-clutter/clutter", 90, 10, 80, 20))}, ["c"], 0.9)
     assert mean == pytest.approx(0.85)
     assert "clutter 0.850" in lines[1]
+
+
+def test_against_gives_each_store_and_family_the_other_figure_and_the_difference(tmp_path):
+    new = report(row("all", 90, 10, 90, 10), row("bullet/b-blocks", 45, 5, 45, 5))  # 0.9, 0.9
+    old = report(row("all", 85, 15, 85, 15), row("bullet/b-blocks", 44, 6, 44, 6))  # 0.85, 0.88
+    lines, mean = summary.summarise({"s": new}, ["s"], 0.9, {"s": old})
+    assert mean == pytest.approx(0.9)
+    assert "(0.850, +5.00)" in lines[1]
+    assert any("b-blocks" in line and "0.900 (0.880, +2.00)" in line for line in lines)
+    assert "mean of s: 0.900 (0.850, +5.00)" in lines
+    for tag, rep in (("new", new), ("old", old)):
+        (tmp_path / f"{tag}-s.json").write_text(json.dumps(rep))
+    assert summary.main(["--tag", "new", "--against", "old", "--dir", str(tmp_path), "--stores", "s"]) == 0
+    assert summary.main(["--tag", "new", "--against", "gone", "--dir", str(tmp_path), "--stores", "s"]) == 1
