@@ -46,12 +46,14 @@ def summarise(reports: dict, average: list, target: float, against: dict | None 
     vs = " (against, points)" if against else ""
     lines = [f"{'store':<10} {'BA':>6}{vs} {'ROC':>6}  lowest family; families under {target}"]
     alls, family_lines = {}, []
+    # Each report's rows once: the store lines and the mean below both read them.
+    other = {s: rows(r) for s, r in (against or {}).items()}
     for store, report in reports.items():
         r = rows(report)
         if "all" not in r:
             lines.append(f"{store:<10} (no balanced-accuracy rows)")
             continue
-        o = rows(against[store]) if against and store in against else {}
+        o = other.get(store, {})
         ba, roc, _ = r["all"]
         alls[store] = ba
         families = {k: v for k, v in r.items() if k != "all"}
@@ -68,9 +70,9 @@ def summarise(reports: dict, average: list, target: float, against: dict | None 
     if average and all(s in alls for s in average):
         mean = sum(alls[s] for s in average) / len(average)
         line = f"mean of {' '.join(average)}: {mean:.3f}"
-        if against and all(s in against and "all" in rows(against[s]) for s in average):
-            other = sum(rows(against[s])["all"][0] for s in average) / len(average)
-            line += f" ({other:.3f}, {100 * (mean - other):+.2f})"
+        if against and all("all" in other.get(s, {}) for s in average):
+            other_mean = sum(other[s]["all"][0] for s in average) / len(average)
+            line += f" ({other_mean:.3f}, {100 * (mean - other_mean):+.2f})"
         lines.append(line)
     if family_lines:
         lines.append("families (against, points):")
