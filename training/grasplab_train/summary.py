@@ -15,12 +15,14 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
+from .paired import balanced
+
 
 def counts_ba(c: dict) -> float:
-    """The balanced accuracy of one threshold's counts (`BalancedCounts`: tp, fn_, tn, fp)."""
-    recall = c["tp"] / max(c["tp"] + c["fn_"], 1)
-    specificity = c["tn"] / max(c["tn"] + c["fp"], 1)
-    return (recall + specificity) / 2
+    """The balanced accuracy of one threshold's counts (`BalancedCounts`: tp, fn_, tn, fp), by `paired`'s formula."""
+    return float(balanced(np.array([c["tp"], c["fn_"], c["tn"], c["fp"]], dtype=float)))
 
 
 def rows(report: dict) -> dict:
