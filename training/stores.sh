@@ -26,13 +26,32 @@ bullet="b-random b-blocks b-heap"
 pybullet_stores="bst3 bst bst2 mst3 mst mst2"
 stores="west west-m16 west-c47 west-cm47 west-L fst $pybullet_stores"
 
-# synth OUT ARGS… then import into STORE under FOLDER, unless STORE exists.
+# STORE FOLDER SCN RENDER…: RENDER --out $R/SCN, imported into STORE under FOLDER, unless STORE exists.
+render_store() {
+    local store="$1" folder="$2" scn="$R/$3"
+    shift 3
+    [ -e "$R/$store" ] && { echo "kept $R/$store"; return; }
+    "$@" --out "$scn"
+    "$bin" import "$scn" --data "$R/$store" --folder "$folder"
+}
+
+# STORE FOLDER SCN "FAMILIES" RENDER…: each family rendered by RENDER --family F into $R/SCN/F and imported
+# into STORE under FOLDER, in the order given (it sets the scene ids), unless STORE exists.
+family_store() {
+    local store="$1" folder="$2" scn="$R/$3" families="$4" f
+    shift 4
+    [ -e "$R/$store" ] && { echo "kept $R/$store"; return; }
+    for f in $families; do
+        "$@" --out "$scn/$f" --family "$f"
+        "$bin" import "$scn/$f" --data "$R/$store" --folder "$folder"
+    done
+}
+
+# STORE FOLDER SYNTH_ARGS…: a synth render into $R/scn-STORE, imported, unless STORE exists.
 synth_store() {
     local store="$1" folder="$2"
     shift 2
-    [ -e "$R/$store" ] && { echo "kept $R/$store"; return; }
-    "$bin" synth --out "$R/scn-$store" "$@"
-    "$bin" import "$R/scn-$store" --data "$R/$store" --folder "$folder"
+    render_store "$store" "$folder" "scn-$store" "$bin" synth "$@"
 }
 
 # An export from a store, unless it exists.
@@ -61,50 +80,20 @@ exports() {
     export_from wstL wdsL --seed 31
 }
 
-# One store from several renders, each imported in the order given, unless the store exists.
+# The comparison stores, each render imported in the order given, unless the store exists.
 stores() {
     local f
-    if [ ! -e "$R/west" ]; then
-        for f in $worlds; do
-            "$bin" synth --out "$R/weval/$f" --scenes 6 --seed 4242 --family "$f" --holes speckle --edges sharp
-            "$bin" import "$R/weval/$f" --data "$R/west" --folder eval
-        done
-    fi
-    if [ ! -e "$R/west-m16" ]; then
-        for f in $worlds; do
-            "$bin" synth --out "$R/wm16/$f" --scenes 16 --seed 4343 --family "$f" --sensor matched
-            "$bin" import "$R/wm16/$f" --data "$R/west-m16" --folder eval
-        done
-    fi
+    family_store west eval weval "$worlds" "$bin" synth --scenes 6 --seed 4242 --holes speckle --edges sharp
+    family_store west-m16 eval wm16 "$worlds" "$bin" synth --scenes 16 --seed 4343 --sensor matched
     synth_store west-c47 eval-clutter --scenes 48 --seed 4747 --family clutter
     synth_store west-cm47 eval-clutter --scenes 48 --seed 4747 --family clutter --sensor matched
     synth_store west-L eval-leaning --scenes 48 --seed 4848 --family leaning --sensor both
-    if [ ! -e "$R/fst" ]; then
-        for f in $foreign; do
-            "$py" -m grasplab_train.foreign --out "$R/fscn/$f" --scenes 8 --seed 9100 --family "$f"
-            "$bin" import "$R/fscn/$f" --data "$R/fst" --folder foreign
-        done
-    fi
-    if [ ! -e "$R/bst" ]; then
-        for f in $bullet; do
-            "$py" -m grasplab_train.bullet --out "$R/bscn/$f" --scenes 8 --seed 9700 --family "$f"
-            "$bin" import "$R/bscn/$f" --data "$R/bst" --folder bullet
-        done
-    fi
-    if [ ! -e "$R/bst2" ]; then
-        "$py" -m grasplab_train.bullet --out "$R/bscn2" --scenes 24 --seed 9800
-        "$bin" import "$R/bscn2" --data "$R/bst2" --folder bullet
-    fi
-    if [ ! -e "$R/mst" ]; then
-        for f in $bullet; do
-            "$py" -m grasplab_train.bullet --out "$R/mscn/$f" --scenes 8 --seed 9900 --family "$f" --sensor matched
-            "$bin" import "$R/mscn/$f" --data "$R/mst" --folder bullet-matched
-        done
-    fi
-    if [ ! -e "$R/mst2" ]; then
-        "$py" -m grasplab_train.bullet --out "$R/mscn2" --scenes 24 --seed 9950 --sensor matched
-        "$bin" import "$R/mscn2" --data "$R/mst2" --folder bullet-matched
-    fi
+    family_store fst foreign fscn "$foreign" "$py" -m grasplab_train.foreign --scenes 8 --seed 9100
+    family_store bst bullet bscn "$bullet" "$py" -m grasplab_train.bullet --scenes 8 --seed 9700
+    render_store bst2 bullet bscn2 "$py" -m grasplab_train.bullet --scenes 24 --seed 9800
+    family_store mst bullet-matched mscn "$bullet" "$py" -m grasplab_train.bullet --scenes 8 --seed 9900 --sensor matched
+    render_store mst2 bullet-matched mscn2 "$py" -m grasplab_train.bullet --scenes 24 --seed 9950 --sensor matched
+    # The rules' and the matcher's 9600/9650 draws alternate family by family, so they are made together.
     if [ ! -e "$R/bst3" ] || [ ! -e "$R/mst3" ]; then
         rm -rf "$R/bst3" "$R/mst3"
         for f in $bullet; do
